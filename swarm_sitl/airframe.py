@@ -72,6 +72,7 @@ class Airframe:
     motor_time_constant_s: float               # first-order motor lag
     motors: tuple[Motor, ...]
     linear_drag_ns_per_m: float = 0.0          # isotropic translational air drag
+    yaw_drag_nms2: float = 0.0                 # arms/motors spinning about body z, N*m/(rad/s)^2
 
     def mixer(self) -> np.ndarray:
         """B of eq. 2.12, shape (4, n_motors): [F, tau_phi, tau_theta, tau_psi] = B @ w^2."""
@@ -100,7 +101,7 @@ class Airframe:
 
 _POSITIVE = ("mass_kg", "kf", "kt", "arm_length_m", "omega_max_radps", "motor_time_constant_s")
 _REQUIRED = _POSITIVE + ("name", "inertia_kgm2", "omega_min_radps", "motors")
-_OPTIONAL = ("linear_drag_ns_per_m",)
+_OPTIONAL = ("linear_drag_ns_per_m", "yaw_drag_nms2")
 
 
 def _number(key: str, value) -> float:
@@ -131,6 +132,9 @@ def airframe_from_dict(data: dict, source: str = "<dict>") -> Airframe:
     drag = _number("linear_drag_ns_per_m", data.get("linear_drag_ns_per_m", 0.0))
     if drag < 0.0:
         raise AirframeError(f"linear_drag_ns_per_m: must be >= 0, got {drag}")
+    yaw_drag = _number("yaw_drag_nms2", data.get("yaw_drag_nms2", 0.0))
+    if yaw_drag < 0.0:
+        raise AirframeError(f"yaw_drag_nms2: must be >= 0, got {yaw_drag}")
     inertia = data["inertia_kgm2"]
     if not isinstance(inertia, list) or len(inertia) != 3:
         raise AirframeError("inertia_kgm2: must be a list [Jx, Jy, Jz]")
@@ -159,7 +163,7 @@ def airframe_from_dict(data: dict, source: str = "<dict>") -> Airframe:
         kf=values["kf"], kt=values["kt"], arm_length_m=values["arm_length_m"],
         omega_min_radps=omega_min, omega_max_radps=values["omega_max_radps"],
         motor_time_constant_s=values["motor_time_constant_s"], motors=tuple(motors),
-        linear_drag_ns_per_m=drag)
+        linear_drag_ns_per_m=drag, yaw_drag_nms2=yaw_drag)
     if np.linalg.matrix_rank(airframe.mixer()) < 4:
         raise AirframeError("motors: the motor table gives a mixer of rank < 4 (not controllable)")
     max_thrust = len(motors) * airframe.kf * airframe.omega_max_radps ** 2

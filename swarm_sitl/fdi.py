@@ -11,7 +11,7 @@ ratio (GLR) isolation test, as in the actuator-FDI literature for multirotors:
 2. Measurement (IMU only, no truth): torque from Euler's equations with the gyro,
    ``tau = J dOmega/dt - (J Omega) x Omega`` (dOmega/dt by differencing consecutive gyro
    samples), plus the rotor yaw damping of physics.py (``2 kt sum(w) r``, with the
-   predicted speeds); thrust ``F = m f_z`` from the body-z specific force.
+   predicted speeds) and the body's rotational drag (``c_q r |r|``); thrust ``F = m f_z`` from the body-z specific force.
 3. Residual ``r = measured - predicted``, both sides through the same first-order low-pass
    (so the filter delays them alike), minus a slow baseline that absorbs the accelerometer
    bias and unmodelled slow effects (air drag along body z, a mis-set kf or mass). The
@@ -138,6 +138,7 @@ class MotorFaultDetector:
         self._jx, self._jy, self._jz = airframe.inertia_kgm2
         self._mass = airframe.mass_kg
         self._kt2 = 2.0 * airframe.kt
+        self._yaw_drag = airframe.yaw_drag_nms2
         self._airborne_thrust = c.airborne_thrust_fraction * airframe.weight_n
         self.reset()
 
@@ -224,7 +225,8 @@ class MotorFaultDetector:
         meas = (self._mass * imu.accel[2],
                 jx * (gyro[0] - last[0]) / dt - (jy - jz) * q * r,
                 jy * (gyro[1] - last[1]) / dt - (jz - jx) * p * r,
-                jz * (gyro[2] - last[2]) / dt - (jx - jy) * p * q + self._kt2 * sum(self._w) * r)
+                jz * (gyro[2] - last[2]) / dt - (jx - jy) * p * q + self._kt2 * sum(self._w) * r
+                + self._yaw_drag * r * abs(r))
         a = self._alpha
         f = self._filtered
         for k in range(4):

@@ -19,6 +19,11 @@ Model:
 - rotor drag torque (eq. 2.6) is evaluated at the air-relative rotor speed ``w_i + s_i r``:
   linearised, it adds a yaw damping ``-2 kt (sum w_i) r`` (no new parameter). It keeps the
   yaw drift of a vehicle that has lost yaw authority finite, as on a real hexarotor.
+- body rotational drag about z (not in the thesis): ``-c_q r |r|`` with the airframe's
+  ``yaw_drag_nms2`` (pressure drag of arms and motors spinning edgewise). Nil in normal
+  flight; with the rotor term alone a hexarotor left with three rotors of one spin and one
+  of the other would settle at ~120 rad/s (arm tips at 32 m/s), where this term dominates:
+  with it the spin settles at ~46 rad/s.
 - motors: first-order lag ``dw/dt = (w_cmd - w) / T`` with ``w_cmd`` saturated to
   ``[0, w_max]``, integrated exactly over the step (outside RK4); the rigid body takes the
   mean of ``w^2`` over the step and is integrated with classic fixed-step RK4.
@@ -69,6 +74,7 @@ class RigidBodyModel:
         self.jx, self.jy, self.jz = airframe.inertia_kgm2
         self.drag_per_mass = airframe.linear_drag_ns_per_m / airframe.mass_kg
         self.yaw_damping_per_speed = 2.0 * airframe.kt
+        self.yaw_drag = airframe.yaw_drag_nms2
         self.omega_max = airframe.omega_max_radps
         self.time_constant = airframe.motor_time_constant_s
         self.n_motors = len(airframe.motors)
@@ -108,7 +114,7 @@ def derivative(model: RigidBodyModel, s: Sequence[float], F: float, tx: float, t
     jx, jy, jz = model.jx, model.jy, model.jz
     dp = ((jy - jz) * q * r + tx) / jx                    # Euler's equations; eqs. 2.17-2.19
     dq = ((jz - jx) * p * r + ty) / jy                    # are their small-angle form
-    dr = ((jx - jy) * p * q + tz - yaw_damping * r) / jz
+    dr = ((jx - jy) * p * q + tz - yaw_damping * r - model.yaw_drag * r * abs(r)) / jz
     return (vx, vy, vz, ax, ay, az, dphi, dtheta, dpsi, dp, dq, dr)
 
 

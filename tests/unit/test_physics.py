@@ -51,7 +51,14 @@ def test_linear_drag_gives_terminal_velocity(model):
     assert s.velocity[2] == pytest.approx(-terminal, rel=1e-3)
 
 
-def test_pure_yaw_torque_spins_only_yaw(model):
+@pytest.fixture(scope="module")
+def no_yaw_drag_model():
+    """The airframe without its body rotational drag (torque-free and closed-form checks)."""
+    return RigidBodyModel(dataclasses.replace(load_airframe("hexa-pnpnpn"), yaw_drag_nms2=0.0))
+
+
+def test_pure_yaw_torque_spins_only_yaw(no_yaw_drag_model):
+    model = no_yaw_drag_model
     B = model.airframe.mixer()
     tau_psi = 0.05
     u = np.linalg.pinv(B) @ [model.mass * GRAVITY_MPS2, 0.0, 0.0, tau_psi]
@@ -70,6 +77,20 @@ def test_pure_yaw_torque_spins_only_yaw(model):
     assert s.body_rates[2] == pytest.approx(expected, rel=1e-3)
 
 
+def test_body_drag_caps_the_spin_of_a_yaw_torque(model):
+    """Steady spin under a constant yaw torque solves c_q r^2 + 2 kt sum(w) r = tau."""
+    B = model.airframe.mixer()
+    tau_psi = 0.5                          # about what 3-to-1 rotors leave unbalanced
+    u = np.linalg.pinv(B) @ [model.mass * GRAVITY_MPS2, 0.0, 0.0, tau_psi]
+    w = tuple(float(x) for x in np.sqrt(u))
+    s = _run(model, _airborne(50.0, w), w, 60.0)
+    c, d = model.airframe.yaw_drag_nms2, 2 * model.airframe.kt * sum(w)
+    steady = (-d + math.sqrt(d * d + 4 * c * tau_psi)) / (2 * c)
+    assert s.body_rates[2] == pytest.approx(steady, rel=1e-3)
+    assert 30.0 < steady < 60.0            # rad/s
+    assert tau_psi / d > 1.5 * steady      # what the rotor term alone would settle at
+
+
 def test_roll_torque_accelerates_roll_with_the_right_sign(model):
     w_h = model.airframe.hover_omega_radps
     # motor 3 is on the +y (left) arm: more thrust there rolls right-side down (+phi)
@@ -80,7 +101,8 @@ def test_roll_torque_accelerates_roll_with_the_right_sign(model):
     assert s.velocity[1] < 0.0          # +phi tilts thrust towards -y (eq. 2.15)
 
 
-def test_torque_free_tumble_conserves_energy_and_angular_momentum(model):
+def test_torque_free_tumble_conserves_energy_and_angular_momentum(no_yaw_drag_model):
+    model = no_yaw_drag_model
     s = _airborne(1e4, body_rates=(1.0, -2.0, 3.0))
     s = dataclasses.replace(s, euler=(0.2, -0.3, 0.5))
     J = np.array([model.jx, model.jy, model.jz])
@@ -107,7 +129,8 @@ def _rotation(phi, theta, psi):
 
 def test_euler_kinematics_follow_eq_2_3_at_large_angles():
     """Constant body rates (symmetric body, no torque): R(t) = R0 expm(t [w]x) exactly."""
-    airframe = dataclasses.replace(load_airframe(), inertia_kgm2=(0.05, 0.05, 0.05))
+    airframe = dataclasses.replace(load_airframe(), inertia_kgm2=(0.05, 0.05, 0.05),
+                                   yaw_drag_nms2=0.0)
     m = RigidBodyModel(airframe)
     w = np.array([0.3, -0.2, 1.1])
     s = dataclasses.replace(_airborne(1e4, body_rates=tuple(w)), euler=(0.4, 0.35, -1.0))
