@@ -16,7 +16,11 @@ Eq. 5.6 ignores the motor limits (the thesis says so). Here the limits
 exactly with zero yaw; (2) moving along the null space of B (which changes no component
 of tau) to get inside the limits; (3) adding as much of the requested yaw as the limits
 allow; (4) shifting the collective thrust by at most ``max_thrust_shift`` (25 %) of F;
-(5) scaling the torques down; (6) clipping. What is lost is reported
+(5) scaling the torques down; (6) clipping. In "no-yaw" mode yaw is spent first: a
+pure-yaw shift, then collective and torque scaling that each keep a yaw shift free to fit
+(``Allocator._fit_free_yaw``), so roll and pitch never wait on a yaw the vehicle cannot
+hold anyway (without this a PPNNPN that loses 4 then 6 flips in the 0.08 s before
+isolation and never recovers). What is lost is reported
 (``AllocationResult.lost``). A motor with weight 0 is never commanded: its w^2 is 0.
 
 Controllability (Du, Quan and Cai 2015, "available control authority index", ACAI): the
@@ -236,7 +240,9 @@ class Allocator:
         B0, B1, B2, B3 = self._B
         yaw = self._yaw
         fits = _fits(u, lo, hi, tol)
-        if yaw is not None and fits:
+        if not fits and yaw is not None and not self.yaw_enabled:
+            u = self._fit_free_yaw(F, tphi, ttheta, u)
+        elif yaw is not None and fits:
             # as much of the requested yaw as fits (no-yaw: tpsi only damps the drift)
             k = _best_shift(u, yaw, lo, hi, tpsi - sum(map(mul, B3, u)))
             if k != 0.0:
@@ -263,6 +269,57 @@ class Allocator:
                     sum(map(mul, B3, u)))
         lost = (F - achieved[0], tphi - achieved[1], ttheta - achieved[2], tpsi - achieved[3])
         return AllocationResult(u, achieved, lost)
+
+
+    def _fit_free_yaw(self, F: float, tphi: float, ttheta: float,
+                      base: list[float]) -> list[float]:
+        """No-yaw mode, ``base`` outside the limits: yaw is free, so spend it first.
+
+        In order: (a) a pure-yaw shift (changes none of F, tau_phi, tau_theta); (b) the
+        smallest collective shift, within ``max_thrust_shift`` of F, that some yaw shift
+        makes fit; (c) the largest share k of the roll/pitch torques that fits for some
+        collective and yaw shift (bisection). Whatever yaw is left is what the vehicle
+        spins with. Searching over the collective on a grid of 21 keeps it a few ms.
+        """
+        lo, hi, yaw, thrust = self.u_min, self.u_max, self._yaw, self._thrust
+
+        def with_yaw(u: list[float]) -> list[float] | None:
+            t_lo, t_hi = _interval(u, yaw, lo, hi)
+            if t_lo > t_hi:
+                return None
+            t = 0.0 if t_lo <= 0.0 <= t_hi else t_lo if t_lo > 0.0 else t_hi
+            return [a + t * b for a, b in zip(u, yaw)]
+
+        fitted = with_yaw(base)
+        if fitted is not None:
+            return fitted
+        span = self.max_thrust_shift * F
+        shifts = sorted((span * i / 10.0 for i in range(-10, 11)), key=abs)
+        torque = [b1 * tphi + b2 * ttheta for _, b1, b2 in self._base]
+
+        def best(k: float) -> list[float] | None:
+            for sh in shifts:
+                u = [(F + sh) * c + k * d for c, d in zip(thrust, torque)]
+                fitted = with_yaw(u)
+                if fitted is not None:
+                    return fitted
+            return None
+
+        result = best(1.0)
+        if result is not None:
+            return result
+        result = best(0.0)
+        if result is None:
+            return base                    # not even pure thrust fits: clip (caller)
+        k_lo, k_hi = 0.0, 1.0
+        for _ in range(10):
+            k = 0.5 * (k_lo + k_hi)
+            candidate = best(k)
+            if candidate is None:
+                k_hi = k
+            else:
+                k_lo, result = k, candidate
+        return result
 
 
 def format_table(rows: list[Controllability]) -> str:

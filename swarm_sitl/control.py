@@ -23,6 +23,35 @@ How Table 2.1 is read (the thesis gives no units and a garbled eq. 2.23):
   give a 58 s pole (s^2 + 7 s + 0.12), which cannot fly; the nested reading keeps every
   gain and bound of the table. K_v = 0.16 rad/(m/s) (x-y damping ratio ~0.7) is ours: the
   thesis gives no x-y velocity gain.
+
+Flying without yaw (``update(..., yaw_enabled=False)``, the "no-yaw" rotor losses of Section 5.3): the
+heading is let go and the body spins, up to ~50 rad/s when the rotors left are three of
+one spin and one of the other (PNPNPN 1,3 / 1,5 / 2,4 / 2,6 / 3,5 / 4,6; PPNNPN 1,5 /
+4,6). The thesis's law assumes small body rates; at that spin what it neglects decides
+whether the vehicle holds position, so the tilt loop becomes a reduced-attitude
+law (the thrust direction, not Euler angles; in the spirit of Mueller and D'Andrea's
+"relaxed hover") with:
+
+- gyroscopic compensation: Euler's equations couple p and q through ``(Jz - J) r``
+  (physics.py); the rate loop adds ``(Omega x J Omega)_xy`` back;
+- the rotating reference: a world-fixed tilt command turns at ``-r`` in the body frame,
+  so its derivative ``(r q_ref, -r p_ref)`` is fed forward;
+- motor-lag lead: the part of the torque that follows the world-fixed tilt command turns
+  at ``-r`` in the body and comes out of the first-order motors (time constant T, plus
+  half a control step of zero-order hold) delayed by ``atan(r T)`` and shrunk by
+  ``1/sqrt(1 + (r T)^2)``; that part is multiplied by ``(1 + j r T)``, which undoes both.
+  The rate-damping part is applied as is (leading it too loses the vehicle above
+  ~60 rad/s; without any lead it holds within 0.08 m instead of 0.01 m);
+- bounds that shrink with the spin: the rate bound ``sigma2`` so that the gyroscopic
+  torque a transverse rate costs, ``(Jz - Jx) |r| |omega_xy|``, stays within
+  ``Jx max_gyro_accel``; the tilt bound ``sigma1`` to ``spin_tilt_radps / |r|`` (0.1 rad at
+  46 rad/s), since tilting a spinning body takes torque in proportion to its spin.
+
+Without the gyroscopic compensation the vehicle drifts away (measured: 1-3 m and growing
+at 46 rad/s). With all of it, at hover on the 3-to-1 pairs it holds within 0.01 m and
+stays stable up to ~200 rad/s of spin (measured with the yaw drag set to 0), and follows
+reference ramps of 1 m/s within 0.75 m. At small spin the extra terms vanish and the law
+is the nested saturation above. Single/pair table: ``benchmarks/notes/faults.md``.
 """
 from __future__ import annotations
 
@@ -70,6 +99,8 @@ class Gains:
     max_vertical_accel: float = 0.5 * GRAVITY_MPS2   # ours, m/s^2
     max_integral_z: float = 10.0     # m*s (anti-windup)
     max_integral_psi: float = 5.0    # rad*s
+    max_gyro_accel: float = 14.0     # ours, rad/s^2: gyroscopic share of the rate loop (no-yaw)
+    spin_tilt_radps: float = 4.6     # ours: no-yaw tilt bound is min(sigma1, this / |r|), rad
 
     def __post_init__(self) -> None:
         for name, value in self.__dict__.items():
@@ -90,6 +121,7 @@ class Controller:
         self.gains = gains or Gains()
         self.mass = airframe.mass_kg
         self.jx, self.jy, self.jz = airframe.inertia_kgm2
+        self.motor_lag_s = airframe.motor_time_constant_s
         self.integral_z = 0.0
         self.integral_psi = 0.0
         self.attitude_ref = (0.0, 0.0)   # last (phi_ref, theta_ref), for telemetry
@@ -107,18 +139,12 @@ class Controller:
         phi, theta, psi = state.euler
         p, q, r = state.body_rates
         (xr, yr, zr), (vxr, vyr, vzr) = ref.position, ref.velocity
-        cpsi, spsi = math.cos(psi), math.sin(psi)
-        # x-y loop -> tilt references (rad); small-angle inverse of eqs. 2.14-2.15
-        ux = g.k_pos * (xr - x) + g.k_vel * (vxr - vx)
+        ux = g.k_pos * (xr - x) + g.k_vel * (vxr - vx)     # x-y loop, rad of tilt
         uy = g.k_pos * (yr - y) + g.k_vel * (vyr - vy)
-        theta_ref = _sat(cpsi * ux + spsi * uy, g.sigma_tilt)
-        phi_ref = _sat(spsi * ux - cpsi * uy, g.sigma_tilt)
-        self.attitude_ref = (phi_ref, theta_ref)
-        # nested saturations (eqs. 2.23-2.24)
-        p_ref = _sat(g.k_att * (phi_ref - phi), g.sigma_rate)
-        q_ref = _sat(g.k_att * (theta_ref - theta), g.sigma_rate)
-        tau_phi = self.jx * g.k_rate * (p_ref - p)
-        tau_theta = self.jy * g.k_rate * (q_ref - q)
+        if yaw_enabled:          # the airframe can hold a heading (whether or not asked to)
+            tau_phi, tau_theta = self._tilt_torques(ux, uy, phi, theta, psi, p, q)
+        else:
+            tau_phi, tau_theta = self._spinning_tilt_torques(ux, uy, phi, theta, psi, p, q, r, dt)
         # altitude (eq. 2.25 + gravity feed-forward + tilt compensation)
         ez = zr - z
         az_pd = g.kp_z * ez + g.kd_z * (vzr - vz)
@@ -140,3 +166,61 @@ class Controller:
             self.integral_psi = 0.0
             tau_psi = -self.jz * g.kd_psi * psi_rate
         return F, tau_phi, tau_theta, tau_psi
+
+    def _tilt_torques(self, ux: float, uy: float, phi: float, theta: float, psi: float,
+                      p: float, q: float) -> tuple[float, float]:
+        """Nested saturations (eqs. 2.23-2.24) in the heading frame: [tau_phi, tau_theta]."""
+        g = self.gains
+        cpsi, spsi = math.cos(psi), math.sin(psi)
+        # small-angle inverse of eqs. 2.14-2.15
+        theta_ref = _sat(cpsi * ux + spsi * uy, g.sigma_tilt)
+        phi_ref = _sat(spsi * ux - cpsi * uy, g.sigma_tilt)
+        self.attitude_ref = (phi_ref, theta_ref)
+        p_ref = _sat(g.k_att * (phi_ref - phi), g.sigma_rate)
+        q_ref = _sat(g.k_att * (theta_ref - theta), g.sigma_rate)
+        return self.jx * g.k_rate * (p_ref - p), self.jy * g.k_rate * (q_ref - q)
+
+    def _spinning_tilt_torques(self, ux: float, uy: float, phi: float, theta: float,
+                               psi: float, p: float, q: float, r: float,
+                               dt: float) -> tuple[float, float]:
+        """Reduced-attitude tilt law for flight without yaw (module docstring).
+
+        ``ux, uy``: tilt command towards world +x / +y, rad (bounded by sigma1 as a
+        vector). Returns [tau_phi, tau_theta], N*m about body x / y.
+        """
+        g = self.gains
+        jx, jy, jz = self.jx, self.jy, self.jz
+        bound = g.sigma_tilt          # tilt bound, shrinking with the spin (docstring)
+        if abs(r) > 0.0:
+            bound = min(bound, g.spin_tilt_radps / abs(r))
+        norm = math.hypot(ux, uy)
+        if norm > bound:
+            ux, uy = ux * bound / norm, uy * bound / norm
+        # desired thrust direction (world), then in the body frame: R^T n, R = Rz Ry Rx
+        nx, ny = math.tan(ux), math.tan(uy)
+        inv = 1.0 / math.sqrt(nx * nx + ny * ny + 1.0)
+        nx, ny, nz = nx * inv, ny * inv, inv
+        cf, sf = math.cos(phi), math.sin(phi)
+        ct, st = math.cos(theta), math.sin(theta)
+        cp, sp = math.cos(psi), math.sin(psi)
+        a, b = cp * nx + sp * ny, -sp * nx + cp * ny
+        bx = ct * a - st * nz
+        by = cf * b + sf * (st * a + ct * nz)
+        self.attitude_ref = (math.asin(_sat(-by, 1.0)), math.asin(_sat(bx, 1.0)))
+        # rate references: turn body z towards n (axis e_z x n_b), bounded as a vector
+        p_ref, q_ref = -g.k_att * by, g.k_att * bx
+        bound = g.sigma_rate
+        gyro = abs(jz - jx) * abs(r)
+        if gyro > 0.0:
+            bound = min(bound, jx * g.max_gyro_accel / gyro)
+        norm = math.hypot(p_ref, q_ref)
+        if norm > bound:
+            p_ref, q_ref = p_ref * bound / norm, q_ref * bound / norm
+        # reference part: world-fixed, turns at -r in the body, led through the motor lag
+        tx_ref = jx * (g.k_rate * p_ref + r * q_ref)
+        ty_ref = jy * (g.k_rate * q_ref - r * p_ref)
+        lead = (self.motor_lag_s + 0.5 * dt) * r       # (1 + j r T), T = lag + half a step
+        # feedback part: rate damping plus the gyroscopic coupling, applied as is
+        tx_fb = -jx * g.k_rate * p + (jz - jy) * q * r
+        ty_fb = -jy * g.k_rate * q - (jz - jx) * p * r
+        return tx_ref + lead * ty_ref + tx_fb, ty_ref - lead * tx_ref + ty_fb

@@ -41,8 +41,9 @@ does follows ``allocation.controllability`` of the motors left:
 
 A tilt beyond ``LOSS_OF_CONTROL_TILT_RAD`` in the air (e.g. two motors failing at once,
 which no single-column isolation explains), or a vehicle on isolated motors more than
-``LOSS_OF_POSITION_M`` off its reference (the "no-yaw" pairs whose rotors are 3-to-1 in
-spin: ACAI says hover is possible, our cascaded controller cannot hold it), is handled
+``LOSS_OF_POSITION_M`` off its reference (a safety net: every single loss and every
+"no-yaw" pair, including the 3-to-1-spin pairs that spin at ~46 rad/s, stays within
+0.3 m), is handled
 the same way. The one place the
 injected state is read is the preflight ESC self-test at arming (on the ground the IMU
 sees nothing; a real ESC spin-up test finds a motor it cannot drive). The injection time
@@ -74,9 +75,9 @@ MOTORS = 6
 #: spinning case measured (PNPNPN 1,3) peaks at 0.89 rad.
 LOSS_OF_CONTROL_TILT_RAD = 0.8
 #: Horizontal distance (m) from its reference beyond which a vehicle flying on isolated
-#: motors is not holding position (flying on with failed motors it keeps within 0.15 m;
-#: the "no-yaw" pairs whose rotors are 3-to-1 in spin, PNPNPN 1,3 say, spin up to ~90 rad/s
-#: and wander off at altitude): it terminates rather than fly away through the formation.
+#: motors is not holding position (measured at most 0.26 m off, the 3-to-1-spin pairs included, benchmarks/notes/faults.md):
+#: a safety net, so that a vehicle that cannot hold its place terminates rather than fly
+#: away through the formation.
 LOSS_OF_POSITION_M = 1.5
 #: Takeoff is complete within this distance of the target altitude, m.
 TAKEOFF_ACCEPT_M = 0.1

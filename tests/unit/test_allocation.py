@@ -154,3 +154,19 @@ def test_every_motor_isolated_commands_nothing():
     assert al.controllability.case == "none"
     res = al.allocate((a.weight_n, 0.1, 0.1, 0.1))
     assert res.omega_sq == (0.0,) * 6 and res.lost[0] == pytest.approx(a.weight_n)
+
+
+def test_no_yaw_mode_spends_yaw_before_roll_pitch_or_thrust():
+    """PPNNPN without 4 and 6 (three P rotors, one N): a roll request beyond what zero yaw
+    allows is met in full by giving up yaw, then collective (within 25 %), never roll."""
+    airframe = load_airframe("hexa-ppnnpn")
+    allocator = Allocator(airframe, [1, 1, 1, 0, 1, 0], yaw_enabled=False)
+    for F, roll, pitch in ((1.2, -1.0, 0.0), (1.2, -2.0, 0.0), (1.0, -1.0, 0.5)):
+        F *= airframe.weight_n
+        result = allocator.allocate([F, roll, pitch, 0.0])
+        assert result.achieved[1] == pytest.approx(roll, abs=1e-6)
+        assert result.achieved[2] == pytest.approx(pitch, abs=1e-6)
+        assert abs(result.achieved[0] - F) <= 0.25 * F + 1e-9
+        assert all(lo - 1e-6 <= u <= hi + 1e-6 for u, lo, hi in
+                   zip(result.omega_sq, allocator.u_min, allocator.u_max))
+        assert result.omega_sq[3] == 0.0 and result.omega_sq[5] == 0.0

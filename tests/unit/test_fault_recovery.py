@@ -9,7 +9,7 @@ Bounds and why:
   recovery "within 1 s"; we measure 0 s (never leaves 0.2 m) for most motors and 1.3-1.4 s
   on the PPNNPN frame with motor 5 or 6 off (it spins at ~15 rad/s in yaw), so 2.0 s;
 - the behaviour must be the one ``allocation.controllability`` predicts: "full" ->
-  "holds", "no-yaw" -> "holds without yaw", "none" -> "cannot hold".
+  "holds", "no-yaw" -> "holds without yaw", "none" -> does not hold its place.
 The exhaustive pair sweep lives in benchmarks/bench_fdi.py.
 """
 import pytest
@@ -61,14 +61,22 @@ def test_single_motor_off_in_cruise(airframe, motor):
     ("hexa-pnpnpn", (2, 3)),      # adjacent: none, cannot hover
     ("hexa-ppnnpn", (1, 3)),      # full: still holds yaw (Du, Quan, Cai 2015)
     ("hexa-ppnnpn", (5, 6)),      # none
+    # three rotors of one spin and one of the other: no-yaw, the body spins up to ~46 rad/s
+    # and the reduced-attitude law of control.py holds position (the Euler-angle law lost it)
+    ("hexa-pnpnpn", (1, 3)),
+    ("hexa-ppnnpn", (4, 6)),
 ])
 def test_pairs_fail_one_after_the_other_and_behave_as_predicted(airframe, pair):
+    # 8 s: the 3-to-1 pairs take ~2 s after the second loss to settle while spinning up
     run = fly_with_motor_failures(airframe, [(0.0, pair[0], 0.0), (3.0, pair[1], 0.0)],
-                                  duration_s=5.0, seed=4, noise=VIBRATION, settle_s=2.0)
+                                  duration_s=8.0, seed=4, noise=VIBRATION, settle_s=2.0)
     assert run.isolated[0] == pair[0] and run.detection_latency_s[0] <= 0.3
     assert run.false_alarms == 0
-    assert run.outcome == EXPECTED[run.controllability]
     if run.controllability == "none":
-        assert run.altitude_lost_m > 1.0
+        # no hover: with torque priority and the body spinning the torque imbalance cones
+        # instead of flipping, so it may keep its height for a while, but never its place
+        # (the autopilot terminates at once on a "none" set: test_autopilot_faults)
+        assert run.outcome in ("cannot hold", "drifts") and run.max_error_m > 0.5
     else:
-        assert run.altitude_lost_m <= 0.1
+        assert run.outcome == EXPECTED[run.controllability]
+        assert run.altitude_lost_m <= 0.1 and run.max_error_m <= 0.5

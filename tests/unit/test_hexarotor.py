@@ -1,4 +1,5 @@
 """SimulatedHexarotor: control + allocation + actuator faults + physics in one object."""
+import dataclasses
 import math
 
 import pytest
@@ -132,3 +133,29 @@ def test_no_motor_left_falls_and_rests_on_the_ground():
     assert h.controllability.case == "none"
     _fly(h, Reference((0.0, 0.0, 3.0)), 3.0)
     assert h.on_ground and h.state.position[2] == 0.0 and h.motor_outputs == (0.0,) * 6
+
+
+@pytest.mark.parametrize("airframe, pair", [
+    ("hexa-pnpnpn", (1, 3)), ("hexa-pnpnpn", (1, 5)), ("hexa-pnpnpn", (2, 4)),
+    ("hexa-pnpnpn", (2, 6)), ("hexa-pnpnpn", (3, 5)), ("hexa-pnpnpn", (4, 6)),
+    ("hexa-ppnnpn", (1, 5)), ("hexa-ppnnpn", (4, 6))])
+def test_three_to_one_spin_pairs_hold_position_while_spinning(airframe, pair):
+    """The "no-yaw" pairs whose rotors left are 3-to-1 in spin: the body spins up to
+    ~46 rad/s (capped by the airframe's yaw drag) and the reduced-attitude law of
+    control.py keeps the hover point (the Euler-angle law drifted away at ~90 rad/s)."""
+    h = SimulatedHexarotor(airframe, position=(0.0, 0.0, 5.0))
+    h._state = dataclasses.replace(h.state, on_ground=False,
+                                   motor_speeds=(h.airframe.hover_omega_radps,) * 6)
+    ref = Reference((0.0, 0.0, 5.0))
+    weights = [1.0] * 6
+    for motor in pair:
+        h.set_motor_fault(motor, 0.0)
+        weights[motor - 1] = 0.0
+    h.set_allocation_weights(weights)
+    assert h.controllability.case == "no-yaw" and not h.yaw_controllable
+    worst = 0.0
+    for _ in range(2500):                                # 25 s: the spin settles
+        h.step(ref, DT, True)
+        worst = max(worst, math.dist(h.state.position, ref.position))
+    assert worst < 0.05
+    assert 30.0 < abs(h.state.body_rates[2]) < 60.0
