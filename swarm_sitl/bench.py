@@ -24,7 +24,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from swarm_sitl.scenario import Scenario
+from swarm_sitl.scenario import LOSS_KINDS, Scenario
 
 
 @dataclass
@@ -176,7 +176,7 @@ def bounds(scenario: Scenario) -> tuple[float, float]:
     """(fixed-order, free-assignment) kinematic bounds in seconds, without agents lost at 0."""
     from swarm_sitl import formation
 
-    lost_at_start = {f.sysid for f in scenario.faults if f.kind == "agent-loss" and f.at_s == 0}
+    lost_at_start = {f.sysid for f in scenario.faults if f.kind in LOSS_KINDS and f.at_s == 0}
     active = np.array([v.sysid not in lost_at_start for v in scenario.vehicles])
     if not active.any():
         return math.nan, math.nan

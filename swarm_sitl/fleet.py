@@ -11,7 +11,7 @@ Kinematic by default: q_i(t + tau) = Y_ref(t + tau). A ``tracker`` plugs in dyna
 ``tracker.reset(starts (n,2))`` once, then ``tracker.advance(references (n,2), period_s)
 -> positions (n,2)`` each period (motor faults are the tracker's business).
 
-Agent loss (scenario fault kind "agent-loss", Ch. 5.2): from ``at_s`` on the vehicle is
+Agent loss (scenario fault kind "agent-loss" or "process-kill", Ch. 5.2): from ``at_s`` on the vehicle is
 inactive (K(t): k_j = 0): it stops planning and stays where it is, the formation is
 rebuilt over the others, who keep c away from it as from an obstacle.
 
@@ -30,6 +30,7 @@ import numpy as np
 
 from . import formation as formation_mod
 from .planning import PlannerParams, local_problem, make_planner
+from .scenario import LOSS_KINDS
 
 
 @dataclass
@@ -101,7 +102,7 @@ def run_fleet(scenario, *, seed: int, duration_s: float | None = None, tracker=N
     steps = int(math.floor(duration / tau + 1e-9))
     sysid_index = {v.sysid: k for k, v in enumerate(scenario.vehicles)}
     losses = sorted((float(f.at_s), sysid_index[f.sysid]) for f in scenario.faults
-                    if f.kind == "agent-loss")
+                    if f.kind in LOSS_KINDS)
     planner = make_planner(params)
     rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(n)]
 

@@ -43,8 +43,12 @@ Top level (all optional)
     ``at_s``         number >= 0 and <= duration_s: when (0 = before take-off).
     ``sysid``        integer 1..n: which vehicle.
     ``kind``         "motor" (actuator failure, Sec. 5.3) | "agent-loss" (the vehicle is
-                     lost and stays where it is; K(t) of eq. 5.1 drops it, Sec. 5.2).
-    ``motor``        integer 1..6; required for "motor", not allowed for "agent-loss".
+                     lost and stays where it is; K(t) of eq. 5.1 drops it, Sec. 5.2) |
+                     "process-kill" (ours, beyond DESIGN.md's contract: the vehicle's process
+                     is killed with SIGKILL at ``at_s``. It says no goodbye; the others find
+                     out when its Zenoh liveliness token vanishes, Sec. 5.2. In-process runs
+                     stop its motors and drop it from K(t) at ``at_s``).
+    ``motor``        integer 1..6; required for "motor", not allowed otherwise.
     ``thrust``       number 0.0..1.0, remaining thrust factor of that motor; default 0.0;
                      only for "motor".
     Faults are kept sorted by ``at_s`` (stable for equal times).
@@ -70,7 +74,9 @@ DEFAULT_DURATION_S = 300.0
 DEFAULT_ALTITUDE_M = 5.0
 SHAPES = ("circle", "distances")
 ASSIGNMENTS = ("fixed", "anonymous")
-FAULT_KINDS = ("motor", "agent-loss")
+FAULT_KINDS = ("motor", "agent-loss", "process-kill")
+#: Kinds after which K(t) (eq. 5.1) drops the vehicle for good.
+LOSS_KINDS = ("agent-loss", "process-kill")
 MOTOR_COUNT = 6
 
 _TOP_KEYS = ("name", "description", "duration_s", "formation", "planner", "vehicles",
@@ -109,7 +115,7 @@ class VehicleSpec:
 
 @dataclass(frozen=True)
 class FaultSpec:
-    """A scheduled fault. ``motor``/``thrust`` are None for an agent loss."""
+    """A scheduled fault. ``motor``/``thrust`` are None unless ``kind`` is "motor"."""
     at_s: float
     sysid: int
     kind: str

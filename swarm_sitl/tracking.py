@@ -17,7 +17,8 @@ scenario's ``formation.altitude``.
   the period, which the planners then see (the thesis's "real positions", Fig. 4.17/4.22).
 - An agent loss (``kind = "agent-loss"``, Sec. 5.2) lands that vehicle vertically where it
   is ("it then lands vertically and becomes motionless", Sec. 5.2.2) and disarms it on
-  the ground; lost at t = 0 (Sec. 5.2.1) it never takes off.
+  the ground; lost at t = 0 (Sec. 5.2.1) it never takes off. A killed process
+  (``kind = "process-kill"``) stops its motors at ``at_s``: the vehicle falls where it is.
 - Motor faults of the scenario (``kind = "motor"``) are applied at the actuator boundary
   at ``at_s`` of the run's clock. Fault isolation is modelled as detection after
   ``isolation_delay_s`` (default 1 s, the thesis's "recover it within 1 second", Sec. 5.3):
@@ -55,6 +56,7 @@ class DynamicsTracker:
         self.isolation_delay_s = float(isolation_delay_s)
         self.motor_faults = tuple(f for f in scenario.faults if f.kind == "motor")
         self.losses = {f.sysid - 1: f.at_s for f in scenario.faults if f.kind == "agent-loss"}
+        self.kills = {f.sysid - 1: f.at_s for f in scenario.faults if f.kind == "process-kill"}
         self.vehicles: list = []
         self.time_s = 0.0
         self._injected: set[int] = set()
@@ -81,7 +83,8 @@ class DynamicsTracker:
         from swarm_sitl.control import Reference
 
         refs = [Reference(position=np.array([x, y, self.altitude])) for x, y in starts]
-        flying = [i for i in range(len(self.vehicles)) if self.losses.get(i) != 0.0]
+        flying = [i for i in range(len(self.vehicles))
+                  if self.losses.get(i) != 0.0 and self.kills.get(i) != 0.0]
         steps = int(round(TAKEOFF_LIMIT_S / self.control_dt))
         for _ in range(steps):
             for i in flying:
@@ -107,12 +110,16 @@ class DynamicsTracker:
         dt = period_s / steps
         lost = {i for i, at_s in self.losses.items() if self.time_s + 1e-9 >= at_s}
         for k in range(1, steps + 1):
-            self._apply_faults(self.time_s + (k - 1) * dt)
+            t = self.time_s + (k - 1) * dt
+            self._apply_faults(t)
             point = start + (target - start) * (k / steps)
             for i, vehicle in enumerate(self.vehicles):
                 if i in lost:
                     self._land(i, vehicle, dt)
                     continue
+                if i in self.kills and t + 1e-9 >= self.kills[i]:
+                    vehicle.step(Reference(position=vehicle.state.position), dt, False)
+                    continue                 # process killed: motors stop, it falls
                 ref = Reference(position=np.array([point[i, 0], point[i, 1], self.altitude]),
                                 velocity=np.array([velocity[i, 0], velocity[i, 1], 0.0]),
                                 yaw=0.0, yaw_enabled=vehicle.yaw_controllable)

@@ -298,6 +298,9 @@ class Autopilot:
         self.armed = False
         self.active = True            # k_i of eq. 5.1 for this vehicle
         self.lost = False             # agent-loss fault: out of the formation for good
+        #: A "process-kill" fault fell due: the process layer SIGKILLs itself (vehicles.process);
+        #: the autopilot itself flies on, as an in-process vehicle would if nobody acts on it.
+        self.kill_requested = False
         self._t = 0.0
         self._g = _Guidance(position=self.home.copy())
         self._reference_key: tuple | None = None
@@ -1025,6 +1028,10 @@ class Autopilot:
             if fault.kind == "motor":
                 thrust = 0.0 if fault.thrust is None else fault.thrust
                 self._apply_motor_fault(int(fault.motor), thrust)
+            elif fault.kind == "process-kill":
+                self.kill_requested = True
+                self._event(Severity.CRITICAL, "scheduled fault: this vehicle's process is "
+                                               "killed (SIGKILL)")
             else:
                 self.lost = True
                 self._fault_reports.append({"sysid": self.sysid, "time_s": self._t,

@@ -223,6 +223,8 @@ class PhysicsLoop:
         steps = 0
         while self.t + self.dt <= now + 1e-12 and steps < MAX_STEPS_PER_WAKE:
             self.autopilot.tick(self.t, self.dt)
+            if self.autopilot.kill_requested:    # scenario fault "process-kill": no goodbye
+                os.kill(os.getpid(), signal.SIGKILL)
             self.t += self.dt
             steps += 1
         self.ticks += steps

@@ -15,14 +15,15 @@ Section 5.3 bounds (UAV4, motor 2 off at 40 s, from its flight log): isolated wi
 its altitude reference <= 1.0 s after the fault (the thesis's "within 1 s"), and it
 stays in the formation (active, converged with the other five).
 
+The SIGKILL case is the built-in scenario ``agent-killed-at-30s`` (fault kind
+"process-kill": UAV3's process kills itself at 30 s, as ``kill -9`` from outside would).
+
 Speed-up 4 and a start delay so every vehicle is up before swarm time 0.
 """
 from __future__ import annotations
 
 import json
 import math
-import os
-import signal
 import sys
 import time
 from pathlib import Path
@@ -91,8 +92,8 @@ class Watch:
         self.observer.close()
 
 
-def fly(procs, swarm: str, tmp_path: Path, scenario: str, during=None) -> tuple[dict, dict, Watch]:
-    """Run ``scenario`` until converged; ``during(watch, up_event)`` is called every poll."""
+def fly(procs, swarm: str, tmp_path: Path, scenario: str) -> tuple[dict, dict, Watch]:
+    """Run ``scenario`` until converged, watching the swarm over Zenoh all along."""
     router_port = free_tcp_port()
     launcher = procs.start([
         sys.executable, "-m", "swarm_sitl.cli", "up", "--json", "--scenario", scenario,
@@ -108,8 +109,6 @@ def fly(procs, swarm: str, tmp_path: Path, scenario: str, during=None) -> tuple[
         report = None
         while report is None:
             watch.poll()
-            if during is not None:
-                during(watch, up)
             report = next((o for o in launcher.json_lines() if o.get("event") == "report"), None)
             if time.monotonic() > deadline:
                 pytest.fail(f"{scenario}: no report; stderr:\n{launcher.stderr_text()[-2000:]}")
@@ -208,25 +207,17 @@ def test_motor_2_of_uav4_is_detected_isolated_and_the_hexagon_holds(procs, uniqu
 
 
 def test_a_vehicle_killed_mid_flight_is_dropped_and_five_reform(procs, unique_swarm, tmp_path):
-    killed: dict[str, float] = {}
-
-    def kill_at_30s(watch: Watch, up: dict) -> None:
-        if not killed and watch.swarm_time >= 30.0:
-            pid = next(v["pid"] for v in up["vehicles"] if v["sysid"] == 3)
-            os.kill(pid, signal.SIGKILL)
-            killed["wall"] = time.monotonic()
-            killed["swarm"] = (killed["wall"] - up["epoch"]) * up["speedup"]
-
-    up, report, watch = fly(procs, unique_swarm, tmp_path, "six-agents", during=kill_at_30s)
-    assert killed and report["lost"] == [3], report
-    assert_converged_to(report, "six-agents", [1, 2, 4, 5, 6])
+    """Built-in scenario agent-killed-at-30s: UAV3's process SIGKILLs itself at 30 s."""
+    up, report, watch = fly(procs, unique_swarm, tmp_path, "agent-killed-at-30s")
+    assert report["lost"] == [3], report
+    assert_converged_to(report, "agent-killed-at-30s", [1, 2, 4, 5, 6])
     delays = []
     for sysid in (1, 2, 4, 5, 6):
         _, events = flight_log(tmp_path, sysid)
         seen = [float(e["event"].rsplit("(at ", 1)[1].split(" s)")[0]) for e in events
                 if e["event"].startswith("K(t): vehicle 3 lost")]
-        assert seen, sysid
-        delays.append((seen[0] - killed["swarm"]) / SPEEDUP)       # wall seconds
+        assert seen and seen[0] >= 30.0, (sysid, seen)
+        delays.append((seen[0] - 30.0) / SPEEDUP)                  # wall seconds
     print(f"\nSIGKILL: K(t) rebuilt on every other vehicle {min(delays):.3f}-{max(delays):.3f} "
           f"wall s after the kill; converged at {report['convergence_time_s']} s; min separation "
           f"{watch.min_active_xy:.2f} m (x-y), {watch.min_to_excluded:.3f} m to UAV3's last position")

@@ -481,3 +481,13 @@ def test_default_bus_rate_keeps_decoding_bounded_in_large_swarms():
 
     assert default_bus_rate(1) == default_bus_rate(20) == 10.0
     assert default_bus_rate(50) == 4.0 and default_bus_rate(1000) == 2.0
+
+
+def test_a_scheduled_process_kill_is_requested_at_its_time_and_said(airframe, tmp_path):
+    sc = write_scenario(tmp_path, '[[faults]]\nat_s = 2.0\nsysid = 1\nkind = "process-kill"\n')
+    ap = make(airframe, sc)
+    fly(ap, 1.9)
+    assert not ap.kill_requested
+    assert fly(ap, 0.2, until=lambda a: a.kill_requested)
+    assert ap.time_s == pytest.approx(2.0, abs=0.02)
+    assert any("killed (SIGKILL)" in t for t in texts(ap))

@@ -169,3 +169,19 @@ def test_dynamics_tracker_lands_a_lost_agent_and_never_flies_one_lost_at_start()
     before.reset([[1.0, 0.0]])
     before.advance([[0.5, 0.0]], 1.0)
     assert before.vehicles[0].on_ground and before.altitudes[-1][0] < 0.01
+
+
+def test_dynamics_tracker_drops_a_killed_process_where_it_was():
+    """"process-kill": the motors stop at at_s, so the vehicle falls (no landing)."""
+    from swarm_sitl.tracking import DynamicsTracker
+
+    text = MOTOR_FAULT.replace('kind = "motor"\nmotor = 2\nthrust = 0.0', 'kind = "process-kill"')
+    text = text.replace("at_s = 2.0", "at_s = 1.0")
+    tracker = DynamicsTracker(loads_scenario(text))
+    tracker.reset([[1.0, 0.0]])
+    where = tracker.advance([[1.0, 0.0]], 1.0)
+    tracker.advance([[0.0, 0.0]], 0.5)
+    vehicle = tracker.vehicles[0]
+    assert vehicle.state.velocity[2] < -3.0                  # falling, not descending at 1 m/s
+    positions = tracker.advance([[0.0, 0.0]], 1.0)
+    assert vehicle.on_ground and np.linalg.norm(positions - where) < 0.1

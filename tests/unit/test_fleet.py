@@ -78,12 +78,13 @@ def test_tracker_positions_feed_the_planner():
     assert run.positions[1, 0, 0] == pytest.approx(3.0 - 0.125)
 
 
-def test_agent_loss_drops_the_agent_and_others_avoid_where_it_stands():
+@pytest.mark.parametrize("kind", ["agent-loss", "process-kill"])
+def test_agent_loss_drops_the_agent_and_others_avoid_where_it_stands(kind):
     ang = np.arange(4) * np.pi / 2
     starts = tuple((float(4 * np.cos(a)), float(4 * np.sin(a))) for a in ang)
     sc = Scenario("loss", Formation((0.0, 0.0), radius=3.0), FAST.with_(population=15),
                   tuple(Vehicle(i + 1, s) for i, s in enumerate(starts)),
-                  faults=(Fault(3.0, 2, "agent-loss"),), duration_s=25.0)
+                  faults=(Fault(3.0, 2, kind),), duration_s=25.0)
     run = fleet.run_fleet(sc, seed=3)
     assert run.active[:4, 1].tolist() == [True, True, True, False]
     assert not run.active[-1, 1] and run.active[-1, [0, 2, 3]].all()

@@ -21,7 +21,8 @@ start = [5.0, 0.0]
 
 REQUIRED_BUILTINS = {"one-agent", "one-agent-obstacle", "two-agents", "six-agents",
                      "six-agents-obstacle", "six-agents-anonymous",
-                     "agent-faulty-before-takeoff", "agent-lost-at-50s", "motor-failure-uav4"}
+                     "agent-faulty-before-takeoff", "agent-lost-at-50s", "motor-failure-uav4",
+                     "agent-killed-at-30s"}
 
 TABLE_4_3 = [(-8, -2), (-7, 9), (-1, 11), (-1, 6), (6, -4), (2, -9)]
 
@@ -57,6 +58,9 @@ def test_thesis_scenarios_match_the_thesis():
         FaultSpec(at_s=50.0, sysid=4, kind="agent-loss"),)
     assert load_scenario("motor-failure-uav4").faults == (
         FaultSpec(at_s=40.0, sysid=4, kind="motor", motor=2, thrust=0.0),)
+    killed = load_scenario("agent-killed-at-30s")
+    assert killed.faults == (FaultSpec(at_s=30.0, sysid=3, kind="process-kill"),)
+    assert [v.start for v in killed.vehicles] == TABLE_4_3
 
 
 def test_a_file_path_works_like_a_name(tmp_path):
@@ -96,6 +100,8 @@ def test_misspelt_planner_key_suggests_the_right_one():
     ("[[faults]]\nat_s = 1\nsysid = 1\nkind = \"agent-loss\"\nmotor = 1\n",
      "faults[1].motor: only allowed with kind 'motor'"),
     ("[[faults]]\nat_s = 999\nsysid = 1\nkind = \"agent-loss\"\n", "faults[1].at_s: 999 s is after the end"),
+    ("[[faults]]\nat_s = 1\nsysid = 1\nkind = \"process-kill\"\nthrust = 0.5\n",
+     "faults[1].thrust: only allowed with kind 'motor'"),
     ("[[faults]]\nsysid = 1\nkind = \"agent-loss\"\n", "faults[1].at_s: required"),
 ])
 def test_bad_values_name_their_key(extra, key):
