@@ -21,10 +21,12 @@ see benchmarks/notes/planning.md. Likely cause: a sum of |e| is a sum of cones, 
 kinks where a step gains on one term exactly what it loses on another.
 
 Hard safety (``hard_safety=True``, ours): violation = sum of max(0, c' - distance) over
-neighbours and obstacles, with c' = c + neighbour_margin for neighbours with k_j > 0 and
-c' = c for lost neighbours (k_j = 0) and obstacles; plus how far h is outside the box
-|h_x|, |h_y| <= step_bound. With ``hard_safety=False`` (thesis-exact) only the box counts
-and c acts solely through the soft terms alpha and Obs.
+neighbours and obstacles, with c' = c + neighbour_margin for neighbours with k_j > 0,
+c' = c for lost neighbours (k_j = 0) and c' = c + obstacle_margins[k] for obstacle k
+(local_problem gives lost vehicles, which it passes as obstacles, a margin for the
+tracking lag of the real vehicle behind its reference; static obstacles get 0); plus how
+far h is outside the box |h_x|, |h_y| <= step_bound. With ``hard_safety=False``
+(thesis-exact) only the box counts and c acts solely through the soft terms alpha and Obs.
 
 Implementation (this is the hot loop of every planner; on the 2-core CI box each numpy
 call costs 1-3 us whatever its size, so the count of calls is the cost): points are
@@ -89,6 +91,7 @@ class CostModel:
         O[q:q + m] = ec                                            # eq. 3.15
         clear = np.full(rows, c)
         clear[:q] += np.where(k > 0, p.neighbour_margin, 0.0)
+        clear[q:q + m] += p.obstacle_margins
         clear[-1] = -np.inf
         self._reach = 0
         if self.hard:                            # rows some in-box step can violate first

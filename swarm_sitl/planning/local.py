@@ -5,7 +5,7 @@ lambda_nearest > 0 only the lambda closest of those (the topological neighbourho
 Desired distances come from the formation rebuilt over the active agents (K(t), Ch. 5):
 a lost agent is dropped from the topology (k_j = 0 removes its term, eq. 5.1), but it
 still stands somewhere, so it is passed to the planner as an obstacle the vehicle must
-keep c away from.
+keep c away from, with LOST_VEHICLE_MARGIN_M on top under the hard safety constraint.
 
 Anonymous formations: the vehicle's rendezvous target is its own slot point of the shared
 assignment (formation.FormationGeometry.assign) with dd_ip = 0, and dd_ij follow the
@@ -22,6 +22,14 @@ import numpy as np
 from ..formation import Assignment, FormationGeometry
 from .params import PlannerParams
 from .problem import LocalProblem
+
+#: Extra keep-out (m) around a lost vehicle's last known position, on top of c, in the
+#: hard safety constraint (LocalProblem.obstacle_margins). The planner keeps the
+#: *reference* c away, but the real vehicle trails its reference: in an integration run
+#: a vehicle flew to 0.978-0.984 m of a SIGKILLed vehicle's last position with c = 1 m.
+#: Static obstacles get no margin (the thesis's nominal results stay as they were), and
+#: active neighbours already get PlannerParams.step_bound * sqrt(2).
+LOST_VEHICLE_MARGIN_M = 0.05
 
 
 def neighbour_indices(i: int, positions: np.ndarray, active: np.ndarray,
@@ -54,6 +62,8 @@ def local_problem(i: int, positions, active, formation: FormationGeometry, obsta
     nb = neighbour_indices(i, pos, act, params.neighbourhood_range, params.lambda_nearest)
     lost = np.flatnonzero(~act)
     all_obstacles = np.vstack([obs, pos[lost]]) if lost.size else obs
+    obstacle_margins = np.zeros(all_obstacles.shape[0])
+    obstacle_margins[obs.shape[0]:] = LOST_VEHICLE_MARGIN_M          # the pos[lost] rows
     if formation.assignment == "anonymous":
         if assignment is None:
             assignment = formation.assign(pos, act)
@@ -70,4 +80,4 @@ def local_problem(i: int, positions, active, formation: FormationGeometry, obsta
                         rendezvous_distance=rendezvous_distance,
                         neighbour_positions=pos[nb], neighbour_distances=desired,
                         neighbour_weights=np.ones(nb.size), obstacles=all_obstacles,
-                        neighbour_margin=margin)
+                        neighbour_margin=margin, obstacle_margins=obstacle_margins)

@@ -44,7 +44,13 @@ class LocalProblem:
     neighbour_margin: extra keep-out, m, added to c for neighbours with k_j > 0 under the
     hard safety constraint: the largest distance a neighbour can itself move in the same
     period (step_bound * sqrt(2)), so that the sampled separation stays >= c even though
-    every vehicle plans against the others' positions at t and all move together.
+    every vehicle plans against the others' positions at t and all move together;
+    obstacle_margins: extra keep-out per obstacle (m,), m, >= 0, added to c for that
+    obstacle under the hard safety constraint only (the soft term Obs of eq. 3.15 keeps
+    c); default all 0. local_problem puts local.LOST_VEHICLE_MARGIN_M on the lost-vehicle
+    rows: the planner keeps the *reference* c away, and the real vehicle trails its
+    reference, so a flown vehicle came to 0.978-0.984 m (< c) of a lost vehicle's last
+    position with no margin.
     """
 
     position: np.ndarray
@@ -55,6 +61,7 @@ class LocalProblem:
     neighbour_weights: np.ndarray | None = None
     obstacles: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     neighbour_margin: float = 0.0
+    obstacle_margins: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -76,7 +83,13 @@ class LocalProblem:
         if w.min(initial=0.0) < 0 or w.max(initial=1.0) > 1:
             raise ValueError("neighbour_weights: each k_j must be in [0, 1]")
         set_(self, "neighbour_weights", w)
-        set_(self, "obstacles", _as_points("obstacles", self.obstacles))
+        obs = _as_points("obstacles", self.obstacles)
+        set_(self, "obstacles", obs)
+        om = np.zeros(obs.shape[0]) if self.obstacle_margins is None else self.obstacle_margins
+        om = _as_vector("obstacle_margins", om, obs.shape[0])
+        if (om < 0).any():
+            raise ValueError("obstacle_margins: each margin must be >= 0, m")
+        set_(self, "obstacle_margins", om)
         m = float(self.neighbour_margin)
         if not (math.isfinite(m) and m >= 0):
             raise ValueError(f"neighbour_margin: must be a finite number >= 0, got {m!r}")
