@@ -143,16 +143,12 @@ def assert_converged_to(report: dict, scenario: str, members: list[int]) -> None
     assert min(nearest) == pytest.approx(chord, abs=0.3), nearest
 
 
-#: How far a real vehicle may trail its reference into the c disc: the planner keeps the
-#: *references* c apart (a hard constraint), the vehicles track them with a lag. Measured:
-#: 0.984 m (3-D) from a SIGKILLed vehicle's last position. Not c itself: see the notes
-#: (benchmarks/notes/faults.md) for the planner margin that would close it.
-TRACKING_ALLOWANCE_M = 0.05
-
-
 def assert_separated(watch: Watch) -> None:
+    """c between formation members (x-y) and from the faulty/lost vehicle (3-D). The
+    planner keeps c + 0.05 m from lost vehicles (planning.local.LOST_VEHICLE_MARGIN_M) for
+    the tracking lag: before it, a vehicle came 0.978-0.984 m from a SIGKILLed one."""
     assert watch.min_active_xy >= C, watch.min_active_xy
-    assert watch.min_to_excluded >= C - TRACKING_ALLOWANCE_M, watch.min_to_excluded
+    assert watch.min_to_excluded >= C, watch.min_to_excluded
 
 
 def test_agent_faulty_before_takeoff_stays_down_and_five_form_a_pentagon(procs, unique_swarm, tmp_path):
