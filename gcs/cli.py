@@ -33,6 +33,13 @@ does that even when the GCS address is free.
 telemetry, which is swarm time when the vehicles share an epoch) reaches T seconds, then
 send; refused with exit 2 if its clock is already past T. Without ``--at`` it is sent at once.
 
+Signing (``--signing-key FILE`` or ``--signing-passphrase-env VAR``, the same sources as
+``swarm-vehicle``'s): everything sent is MAVLink 2 signed, and every signed frame received
+is verified (bad signature, replayed or stale timestamp: dropped and counted); unsigned
+frames are accepted and counted as such (see :mod:`gcs.link`). ``status --json`` reports the
+counts (``signing``, top level and per vehicle); a vehicle heard only through rejected
+frames is "not heard", and the error says how many were rejected and why.
+
 Exit status:
     0  done; every vehicle ACCEPTED the command
     1  at least one vehicle refused it (COMMAND_ACK result other than ACCEPTED)
@@ -131,9 +138,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--source-system", type=_sysid, default=255, metavar="ID",
                         help="the GCS's own MAVLink sysid (default 255)")
     parser.add_argument("--signing-key", metavar="FILE",
-                        help="sign every message (MAVLink 2): key file, 64 hex digits or a passphrase line")
+                        help="sign every message sent and verify signed ones received (MAVLink 2): "
+                             "key file, 64 hex digits or a passphrase line")
     parser.add_argument("--signing-passphrase-env", metavar="VAR",
-                        help="sign with the passphrase in environment variable VAR")
+                        help="the same with the passphrase in environment variable VAR")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
     p = sub.add_parser("status", help="one snapshot of every vehicle heard")
@@ -218,18 +226,29 @@ def _heard_text(link) -> str:
     return ", ".join(map(str, sysids)) if sysids else "none"
 
 
+def _rejected_text(link) -> str:
+    """``"; N signed frames rejected (...)"`` when signature checks dropped frames, else ``""``."""
+    counts = getattr(link, "signatures", None)
+    if counts is None or not counts.rejected:
+        return ""
+    reasons = ", ".join(f"{reason.replace('_', ' ')} {n}" for reason, n in sorted(counts.rejected_by.items()) if n)
+    hint = " -- do the vehicles use another key?" if counts.rejected_by.get("bad_signature") else ""
+    return f"; {counts.rejected} signed frame(s) rejected ({reasons}){hint}"
+
+
 def _targets(link, args) -> list[int] | int:
     """The sysids to command, or an exit code (after printing why)."""
     host, port = link.listen
     if getattr(args, "all", False):
         heard = link.wait_for_vehicles(args.timeout, None, settle_s=ALL_SETTLE_S)
         if not heard:
-            return _error(f"no vehicle heard on {host}:{port} within {args.timeout:g} s", EXIT_NOT_HEARD)
+            return _error(f"no vehicle heard on {host}:{port} within {args.timeout:g} s"
+                          f"{_rejected_text(link)}", EXIT_NOT_HEARD)
         return heard
     heard = link.wait_for_vehicles(args.timeout, {args.sysid}, settle_s=0.3)
     if args.sysid not in heard:
         return _error(f"vehicle {args.sysid} not heard on {host}:{port} within {args.timeout:g} s "
-                      f"(heard: {_heard_text(link)})", EXIT_NOT_HEARD)
+                      f"(heard: {_heard_text(link)}){_rejected_text(link)}", EXIT_NOT_HEARD)
     return [args.sysid]
 
 
@@ -353,9 +372,9 @@ def _run_status(args) -> int:
         records = link.table.vehicles()
         if not records:
             host, port = link.listen
-            return _error(f"no vehicle heard on {host}:{port} within {max(args.wait, args.timeout):g} s",
-                          EXIT_NOT_HEARD)
-        document = snapshot(records, link.clock(), link.listen)
+            return _error(f"no vehicle heard on {host}:{port} within {max(args.wait, args.timeout):g} s"
+                          f"{_rejected_text(link)}", EXIT_NOT_HEARD)
+        document = snapshot(records, link.clock(), link.listen, signing=link.signing_summary())
     if args.json:
         print(json.dumps(document, indent=2, allow_nan=False))
     else:

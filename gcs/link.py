@@ -15,8 +15,19 @@ Pieces, each usable alone (and unit-tested without a network):
 * :class:`GroundLink` -- the socket, the parsers (one per source address), sending with the
   GCS's own sysid/compid (255/190 by default), a 1 Hz GCS HEARTBEAT to every vehicle heard.
   With ``signing=SigningConfig(...)`` (:mod:`swarm_sitl.mavlink.signing`) every frame it
-  sends is MAVLink 2 signed (timestamps never behind the clock); what it receives is
-  decoded whether signed or not (a monitor should see unsigned vehicles too).
+  sends is MAVLink 2 signed (timestamps never behind the clock), and every *signed* frame it
+  receives is verified with the vehicle side's :class:`~swarm_sitl.mavlink.signing.Verifier`
+  (signature first, then replay per (link id, sysid, compid) stream, then a new stream more
+  than a minute old is stale; mavlink.io/en/guide/message_signing.html). A frame that fails
+  is dropped before it reaches the table or ``on_message`` and counted by reason
+  (:class:`SignatureCounts`: on the link, and on the claimed sysid's record when that sysid
+  is already known -- a forged frame never creates a vehicle, moves its address or its
+  packet-loss count).
+  *Unsigned* frames are accepted and counted as ``unsigned`` (not rejected): a vehicle may
+  run without a key, and a monitor should still see it; the count shows that its
+  telemetry is not authenticated. (The vehicle side refuses unsigned *commands*; a GCS
+  receives only telemetry and ACKs, so counting is the useful policy here.) Without a key
+  nothing is verified and signed frames are decoded as any other.
 
 Times are ``time.monotonic()`` seconds unless a clock is passed in.
 """
@@ -121,6 +132,37 @@ class SequenceTracker:
 
 
 @dataclass
+class SignatureCounts:
+    """Signature verdicts of received frames (only kept when the GCS has a key)."""
+
+    verified: int = 0
+    unsigned: int = 0
+    rejected_by: collections.Counter = field(default_factory=collections.Counter)   # by Verdict value
+
+    @property
+    def rejected(self) -> int:
+        return sum(self.rejected_by.values())
+
+    def count(self, verdict) -> None:
+        """One frame's verdict: a :class:`~swarm_sitl.mavlink.signing.Verdict`, None = unsigned."""
+        if verdict is None:
+            self.unsigned += 1
+        elif verdict.value == "ok":
+            self.verified += 1
+        else:
+            self.rejected_by[verdict.value] += 1
+
+    def as_dict(self) -> dict:
+        """``{verified, unsigned, rejected, rejected_by: {bad_signature, replay, stale, truncated}}``."""
+        return {"verified": self.verified, "unsigned": self.unsigned, "rejected": self.rejected,
+                "rejected_by": {reason: self.rejected_by.get(reason, 0) for reason in REJECT_REASONS}}
+
+
+#: Why a signed frame is rejected (``swarm_sitl.mavlink.signing.Verdict`` values other than ok).
+REJECT_REASONS = ("bad_signature", "replay", "stale", "truncated")
+
+
+@dataclass
 class VehicleRecord:
     """The latest of everything heard from one sysid (raw pymavlink messages)."""
 
@@ -138,6 +180,7 @@ class VehicleRecord:
     statustext: collections.deque = field(default_factory=lambda: collections.deque(maxlen=8))
     links: dict[int, SequenceTracker] = field(default_factory=dict)         # by compid
     is_gcs: bool = False
+    signing: SignatureCounts | None = None      # frames claiming this sysid; None: no key
 
     def link_totals(self, now: float) -> dict:
         """Packet counts summed over this sysid's components."""
@@ -156,8 +199,9 @@ class VehicleRecord:
 class VehicleTable:
     """Every sysid heard, updated one message at a time (pure: no sockets)."""
 
-    def __init__(self) -> None:
+    def __init__(self, count_signatures: bool = False) -> None:
         self._records: dict[int, VehicleRecord] = {}
+        self.count_signatures = count_signatures    # give each record SignatureCounts
 
     def handle(self, msg, address: tuple[str, int], now: float) -> VehicleRecord | None:
         """Fold one decoded message into the table; returns the sender's record."""
@@ -167,7 +211,8 @@ class VehicleTable:
         sysid, compid = msg.get_srcSystem(), msg.get_srcComponent()
         record = self._records.get(sysid)
         if record is None:
-            record = VehicleRecord(sysid=sysid, address=address, first_heard=now, last_heard=now)
+            record = VehicleRecord(sysid=sysid, address=address, first_heard=now, last_heard=now,
+                                   signing=SignatureCounts() if self.count_signatures else None)
             self._records[sysid] = record
         record.address = address
         record.last_heard = now
@@ -192,6 +237,10 @@ class VehicleTable:
             text = msg.text.decode(errors="replace") if isinstance(msg.text, bytes) else str(msg.text)
             record.statustext.append((now, msg.severity, text.rstrip("\x00")))
         return record
+
+    def known(self, sysid: int) -> VehicleRecord | None:
+        """The record of ``sysid`` (ground stations included), None when never heard."""
+        return self._records.get(sysid)
 
     def get(self, sysid: int) -> VehicleRecord | None:
         record = self._records.get(sysid)
@@ -223,17 +272,24 @@ class _DatagramWriter:
 class GroundLink:
     """The listening socket, the vehicle table, and sending through the same socket.
 
-    ``on_message(msg, now)`` (optional) is called for every decoded message, e.g. by the
-    recorder. Use as a context manager; :meth:`poll` drives everything (no threads).
+    ``on_message(msg, now)`` (optional) is called for every decoded message that is kept
+    (not for frames rejected by signature checks), e.g. by the recorder. Use as a context
+    manager; :meth:`poll` drives everything (no threads). With ``signing``, every kept
+    message carries ``msg._swarm_signed`` (True: its signature verified; False: unsigned),
+    and :attr:`signatures` counts every verdict (``wall_clock``, UNIX seconds, is what
+    signing timestamps are compared with).
     """
 
     def __init__(self, listen: tuple[str, int] = ("0.0.0.0", 14550), *,
                  source_system: int = 255, source_component: int = 190,
                  clock: Callable[[], float] = time.monotonic,
                  on_message: Callable[[object, float], None] | None = None,
-                 heartbeat_period_s: float = 1.0, signing=None) -> None:
+                 heartbeat_period_s: float = 1.0, signing=None,
+                 wall_clock: Callable[[], float] = time.time) -> None:
         self.clock = clock
-        self.table = VehicleTable()
+        self.signing = signing
+        self.table = VehicleTable(count_signatures=signing is not None)
+        self.signatures: SignatureCounts | None = SignatureCounts() if signing is not None else None
         self.on_message = on_message
         self.bad_frames = 0
         self.heartbeat_period_s = heartbeat_period_s
@@ -255,11 +311,12 @@ class GroundLink:
         self._writer = _DatagramWriter(self.sock)
         self._out = mavlink.MAVLink(self._writer, srcSystem=source_system,
                                     srcComponent=source_component)
-        self._signer = None
+        self._signer = self._verifier = None
         if signing is not None:
-            from swarm_sitl.mavlink.signing import Signer
-            self._signer = Signer(signing)
+            from swarm_sitl.mavlink.signing import Signer, Verifier
+            self._signer = Signer(signing, wall_clock)
             self._signer.attach(self._out)
+            self._verifier = Verifier(signing.key, wall_clock)
         self._parsers: dict[tuple[str, int], object] = {}
 
     # -- context manager -------------------------------------------------------------
@@ -295,11 +352,32 @@ class GroundLink:
             if msg.get_type() == "BAD_DATA":
                 self.bad_frames += 1
                 continue
-            self.table.handle(msg, address, now)
+            if self._verifier is not None:
+                verdict = self._verifier.check_message(msg)
+                self.signatures.count(verdict)
+                msg._swarm_signed = verdict is not None
+                if verdict is not None and verdict.value != "ok":
+                    self._count_rejected(msg.get_srcSystem(), verdict)
+                    continue
+                self.table.handle(msg, address, now).signing.count(verdict)
+            else:
+                self.table.handle(msg, address, now)
             if self.on_message is not None:
                 self.on_message(msg, now)
             good.append(msg)
         return good
+
+    def _count_rejected(self, sysid: int, verdict) -> None:
+        """A rejected frame counts on the sysid it claims only if that sysid is known."""
+        record = self.table.known(sysid)
+        if record is not None and record.signing is not None:
+            record.signing.count(verdict)
+
+    def signing_summary(self) -> dict | None:
+        """Link-wide signature counts plus the key id (never the key); None without a key."""
+        if self.signing is None:
+            return None
+        return {"key_id": self.signing.fingerprint, **self.signatures.as_dict()}
 
     def poll(self, timeout: float = 0.0) -> list:
         """Wait up to ``timeout`` s for datagrams, decode all that arrived; returns messages."""

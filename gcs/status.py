@@ -8,8 +8,12 @@ the scenario's (0, 0) on the ground), converted from LOCAL_POSITION_NED
 Schema is :data:`STATUS_SCHEMA`; fields are only ever added, never renamed):
 
 ``schema`` "swarm-gcs/status/1"; ``listen`` "HOST:PORT" the GCS listened on;
-``time_unix_s`` float; ``frame`` text describing the position frame; ``vehicles``: a list,
-by sysid, of objects with
+``time_unix_s`` float; ``frame`` text describing the position frame; ``signing`` (added
+later, so not in the schema's ``required``) null when the GCS has no key, else
+{``key_id`` 8 hex digits (never the key), ``verified``, ``unsigned``, ``rejected`` ints,
+``rejected_by`` {``bad_signature``, ``replay``, ``stale``, ``truncated``}}: every frame
+received, rejected ones included (also those claiming a sysid never heard, which create no
+vehicle); ``vehicles``: a list, by sysid, of objects with
 
 * ``sysid`` int; ``address`` "HOST:PORT" its packets come from;
 * ``autopilot`` "px4" | "ardupilot" | "generic" | "autopilot(N)" (HEARTBEAT.autopilot);
@@ -37,7 +41,12 @@ by sysid, of objects with
   attitude telemetry; swarm time when the vehicles share an epoch), or null;
 * ``heartbeat_age_s`` float or null, ``last_heard_age_s`` float, ``stale`` bool
   (no HEARTBEAT for more than :data:`STALE_AFTER_S`);
-* ``last_statustext`` {``severity``, ``text``, ``age_s``} or null.
+* ``last_statustext`` {``severity``, ``text``, ``age_s``} or null;
+* ``signing`` (added later: present, not required by the schema) null when the GCS has no
+  key, else the same counts as the top-level ``signing`` (without ``key_id``) for frames
+  claiming this sysid: ``verified`` (signature good), ``unsigned`` (accepted, not
+  authenticated: the vehicle runs without a key), ``rejected`` / ``rejected_by`` (dropped:
+  another key, a replayed or stale timestamp; counted once the sysid is known).
 """
 from __future__ import annotations
 
@@ -183,6 +192,7 @@ def vehicle_status(record: VehicleRecord, now: float) -> dict:
         "last_heard_age_s": round(now - record.last_heard, 3),
         "stale": heartbeat_age is None or heartbeat_age > STALE_AFTER_S,
         "last_statustext": last_text,
+        "signing": None if record.signing is None else record.signing.as_dict(),
     }
 
 
@@ -198,13 +208,15 @@ def _finite_or_none(value):
 
 
 def snapshot(records: list[VehicleRecord], now: float, listen: tuple[str, int],
-             wall_time: float | None = None) -> dict:
-    """The whole ``status --json`` document (non-finite numbers become null)."""
+             wall_time: float | None = None, signing: dict | None = None) -> dict:
+    """The whole ``status --json`` document (non-finite numbers become null); ``signing`` is
+    :meth:`gcs.link.GroundLink.signing_summary`."""
     return _finite_or_none({
         "schema": SCHEMA_ID,
         "listen": f"{listen[0]}:{listen[1]}",
         "time_unix_s": round(time.time() if wall_time is None else wall_time, 3),
         "frame": FRAME_TEXT,
+        "signing": signing,
         "vehicles": [vehicle_status(r, now) for r in records],
     })
 
@@ -215,13 +227,26 @@ _XYZ = {"type": ["object", "null"], "required": ["x_east", "y_north", "alt"],
         "properties": {"x_east": _NUM_OR_NULL, "y_north": _NUM_OR_NULL, "alt": _NUM_OR_NULL}}
 _SIX = lambda item: {"type": ["array", "null"], "minItems": MOTORS, "maxItems": MOTORS,  # noqa: E731
                      "items": {"type": [item, "null"]}}
-VEHICLE_FIELDS = [
+#: Fields the first version of the schema required (documents of that version still validate).
+REQUIRED_VEHICLE_FIELDS = [
     "sysid", "address", "autopilot", "vehicle_type", "mode", "flight_mode", "custom_mode", "base_mode",
     "system_status", "armed", "position_m", "velocity_mps", "position_target_m",
     "motor_outputs", "motor_outputs_source", "motor_rpm", "motor_failure_flags",
     "motor_faults", "neighbours", "link", "vehicle_time_s", "heartbeat_age_s",
     "last_heard_age_s", "stale", "last_statustext",
 ]
+#: Every field a vehicle object has now (added fields last).
+VEHICLE_FIELDS = REQUIRED_VEHICLE_FIELDS + ["signing"]
+_COUNT = {"type": "integer", "minimum": 0}
+_SIGNATURE_COUNTS = {
+    "type": "object", "required": ["verified", "unsigned", "rejected", "rejected_by"],
+    "properties": {"verified": _COUNT, "unsigned": _COUNT, "rejected": _COUNT,
+                   "rejected_by": {"type": "object",
+                                   "required": ["bad_signature", "replay", "stale", "truncated"],
+                                   "additionalProperties": _COUNT}}}
+_LINK_SIGNING = {"anyOf": [{"type": "null"}, {
+    **_SIGNATURE_COUNTS, "required": ["key_id", *_SIGNATURE_COUNTS["required"]],
+    "properties": {**_SIGNATURE_COUNTS["properties"], "key_id": {"type": "string", "pattern": "^[0-9a-f]{8}$"}}}]}
 #: JSON Schema (draft 2020-12) of ``swarm-gcs status --json``.
 STATUS_SCHEMA = {
     "$schema": "https://json-schema.org/draft/2020-12/schema",
@@ -233,9 +258,10 @@ STATUS_SCHEMA = {
         "listen": {"type": "string"},
         "time_unix_s": _NUM,
         "frame": {"type": "string"},
+        "signing": _LINK_SIGNING,
         "vehicles": {"type": "array", "items": {
             "type": "object",
-            "required": VEHICLE_FIELDS,
+            "required": REQUIRED_VEHICLE_FIELDS,
             "properties": {
                 "sysid": {"type": "integer", "minimum": 0, "maximum": 255},
                 "address": {"type": "string"},
@@ -268,6 +294,7 @@ STATUS_SCHEMA = {
                 "last_heard_age_s": _NUM,
                 "stale": {"type": "boolean"},
                 "last_statustext": {"type": ["object", "null"]},
+                "signing": {"anyOf": [{"type": "null"}, _SIGNATURE_COUNTS]},
             },
         }},
     },
@@ -293,14 +320,22 @@ def render_table(document: dict, *, title: str | None = None):
     from rich.table import Table
     from rich.text import Text
 
+    link_signing = document.get("signing")
+    signed_note = "" if not link_signing else (
+        f" - signing key id {link_signing['key_id']}: {link_signing['verified']} verified, "
+        f"{link_signing['unsigned']} unsigned, {link_signing['rejected']} rejected")
     table = Table(title=title or f"swarm-gcs on {document['listen']} - "
-                  "positions: swarm frame x east / y north / alt up (m)",
+                  "positions: swarm frame x east / y north / alt up (m)" + signed_note,
                   title_justify="left", expand=False, box=box.SIMPLE_HEAD, pad_edge=False,
                   collapse_padding=True)
-    for name, justify in (("sys", "right"), ("mode", "left"), ("armed", "left"),
-                          ("position x y alt", "right"), ("target x y alt", "right"),
-                          ("motors 1-6 (0..1)", "left"), ("faults", "left"), ("nbrs", "right"),
-                          ("loss", "right"), ("hb age", "right")):
+    with_signing = any(v.get("signing") is not None for v in document["vehicles"])
+    columns = [("sys", "right"), ("mode", "left"), ("armed", "left"),
+               ("position x y alt", "right"), ("target x y alt", "right"),
+               ("motors 1-6 (0..1)", "left"), ("faults", "left"), ("nbrs", "right"),
+               ("loss", "right"), ("hb age", "right")]
+    if with_signing:
+        columns.append(("signed/unsigned/rejected", "right"))
+    for name, justify in columns:
         table.add_column(name, justify=justify, no_wrap=True)
     for v in document["vehicles"]:
         outputs = v["motor_outputs"]
@@ -328,9 +363,14 @@ def render_table(document: dict, *, title: str | None = None):
                    style="bold yellow" if v["stale"] else "")
         row_style = "dim" if v["stale"] else None
         mode = v["flight_mode"] or v["mode"] or "n/a"     # the swarm's name when it has one
-        table.add_row(str(v["sysid"]), mode,
-                      "ARMED" if v["armed"] else "-", _fmt_xyz(v["position_m"]),
-                      _fmt_xyz(v["position_target_m"]), motors, faults,
-                      "n/a" if v["neighbours"] is None else str(v["neighbours"]),
-                      loss, age, style=row_style)
+        cells = [str(v["sysid"]), mode,
+                 "ARMED" if v["armed"] else "-", _fmt_xyz(v["position_m"]),
+                 _fmt_xyz(v["position_target_m"]), motors, faults,
+                 "n/a" if v["neighbours"] is None else str(v["neighbours"]), loss, age]
+        if with_signing:
+            counts = v.get("signing")
+            cells.append(Text("n/a", style="dim") if counts is None else Text(
+                f"{counts['verified']}/{counts['unsigned']}/{counts['rejected']}",
+                style="bold red" if counts["rejected"] else "yellow" if counts["unsigned"] else ""))
+        table.add_row(*cells, style=row_style)
     return table

@@ -54,11 +54,17 @@ def key_from_passphrase(passphrase: str) -> bytes:
 
 
 def key_from_text(text: str, source: str) -> bytes:
-    """64 hex digits -> the key itself; otherwise the first line is a passphrase."""
+    """64 hex digits (optionally ``0x``) -> the key itself; 32..63 or 65+ hex digits and nothing
+    else -> SigningError (a truncated or mistyped key); otherwise the first line is a passphrase."""
     line = text.splitlines()[0].strip("\r\n") if text else ""
     stripped = line.strip()
-    if len(stripped) == 2 * KEY_BYTES and all(c in string.hexdigits for c in stripped):
-        return bytes.fromhex(stripped)
+    digits = stripped[2:] if stripped[:2].lower() == "0x" else stripped
+    if len(digits) >= KEY_BYTES and all(c in string.hexdigits for c in digits):
+        if len(digits) == 2 * KEY_BYTES:
+            return bytes.fromhex(digits)
+        # 32+ hex digits and nothing else is a mistyped or truncated key, not a passphrase.
+        raise SigningError(f"{source}: {len(digits)} hex digits; a hex key is exactly {2 * KEY_BYTES} "
+                           "(a passphrase is any other line)")
     if not line:
         raise SigningError(f"{source}: empty (expected 64 hex digits or a passphrase line)")
     return key_from_passphrase(line)
@@ -240,6 +246,12 @@ class Verifier:
         self.timestamp = max(now, stamp)
         return Verdict.OK
 
+    def check_message(self, msg) -> Verdict | None:
+        """:meth:`check` a decoded pymavlink message by its raw frame (``msg._msgbuf``, which
+        pymavlink keeps with the signature block); None when the frame is unsigned."""
+        frame = msg.get_msgbuf()
+        return self.check(frame) if is_signed(frame) else None
+
 
 def describe(config: SigningConfig | None) -> str:
     """One line for logs and the ready line: policy and key fingerprint, never the key."""
@@ -264,7 +276,11 @@ def config_from_sources(key_file: str | None, passphrase_env: str | None,
         policy = UnsignedPolicy.parse(unsigned) if unsigned is not None else UnsignedPolicy.REFUSE_COMMANDS
     except ValueError as exc:
         raise SigningError(f"--unsigned: {exc}") from None
-    if key_file:
-        return SigningConfig(load_key_file(key_file), policy, link_id, source=f"file {key_file}")
-    return SigningConfig(key_from_env(passphrase_env, environ), policy, link_id,
-                         source=f"environment variable {passphrase_env}")
+    try:
+        if key_file:
+            return SigningConfig(load_key_file(key_file), policy, link_id, source=f"file {key_file}")
+        return SigningConfig(key_from_env(passphrase_env, environ), policy, link_id,
+                             source=f"environment variable {passphrase_env}")
+    except SigningError as exc:
+        flag = "--signing-key" if key_file else "--signing-passphrase-env"
+        raise SigningError(f"{flag}: {exc}") from None
