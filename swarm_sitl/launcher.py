@@ -18,6 +18,13 @@ start of a converged streak held ``--hold`` seconds), the smallest horizontal se
 seen between vehicles and between a vehicle and an obstacle, and the final positions.
 Horizontal (x, y) distances are what the planner's safety constraint c bounds (Ch. 3), and
 never exceed the 3-D distance, so they are the conservative reading.
+
+MAVLink 2 signing (``--signing-key FILE`` | ``--signing-passphrase-env VAR``, ``--unsigned
+POLICY``; :mod:`swarm_sitl.mavlink.signing`): the key is loaded and checked here, before
+anything starts (a bad one is one line naming the option, exit 2), then every vehicle gets
+the same *source*, never the key: the key file's absolute path, or the variable's name
+(its value reaches the vehicles through the inherited environment, in both spawn modes).
+The ``up`` event and the logs show only the key id (:func:`~swarm_sitl.mavlink.signing.describe`).
 """
 from __future__ import annotations
 
@@ -40,6 +47,7 @@ from swarm_sitl.argtypes import positive_number
 from swarm_sitl.bus import SwarmObserver
 from swarm_sitl.bus.config import BusConfigError, check_swarm_name
 from swarm_sitl.clock import ScaledClock
+from swarm_sitl.mavlink.signing import SigningError, UnsignedPolicy, config_from_sources, describe
 
 DEFAULT_SCENARIO = "six-agents"
 STOP_DEADLINE_S = 3.0       # wall seconds between SIGTERM and SIGKILL (at least)
@@ -134,6 +142,39 @@ def add_up_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ready-timeout", type=positive_number, default=None, metavar="S",
                         help="wall seconds to wait for every child's ready line "
                              "(default 20 + 0.5 per vehicle)")
+    sign = parser.add_argument_group("MAVLink 2 signing of every vehicle (off unless a key is given; "
+                                     "see docs/ground-stations.md)")
+    sign.add_argument("--signing-key", metavar="FILE",
+                      help="file with the key as 64 hex digits, or a passphrase line (SHA-256, as "
+                           "MAVProxy's 'signing setup'); its path, not the key, is passed on")
+    sign.add_argument("--signing-passphrase-env", metavar="VAR",
+                      help="environment variable holding the passphrase (the vehicles inherit it; "
+                           "keeps it out of argv)")
+    sign.add_argument("--unsigned", choices=tuple(p.value for p in UnsignedPolicy), default=None,
+                      help="what the vehicles do with unsigned messages when signing is on (default "
+                           "refuse-commands: telemetry and reads allowed, commands/setpoints/"
+                           "PARAM_SET/SET_MODE refused)")
+
+
+def signing_from_args(args: argparse.Namespace):
+    """The swarm's :class:`SigningConfig` (None: signing off); raises SigningError naming the
+    option. Relative key paths are made absolute, as the vehicles re-read the file."""
+    config = config_from_sources(args.signing_key, args.signing_passphrase_env, args.unsigned)
+    if args.signing_key:
+        args.signing_key = str(Path(args.signing_key).resolve())
+    return config
+
+
+def signing_argv(args: argparse.Namespace) -> list[str]:
+    """The vehicles' signing options: the key's source (file path or variable name) only."""
+    argv: list[str] = []
+    if args.signing_key:
+        argv += ["--signing-key", args.signing_key]
+    if args.signing_passphrase_env:
+        argv += ["--signing-passphrase-env", args.signing_passphrase_env]
+    if args.unsigned is not None:
+        argv += ["--unsigned", args.unsigned]
+    return argv
 
 
 def run_up(args: argparse.Namespace) -> int:
@@ -142,6 +183,11 @@ def run_up(args: argparse.Namespace) -> int:
     try:
         scenario = load_scenario(args.scenario)
     except ScenarioError as exc:
+        print(f"swarm-sitl up: {exc}", file=sys.stderr)
+        return 2
+    try:
+        args.signing = signing_from_args(args)
+    except SigningError as exc:           # names the option and the file/variable, never the key
         print(f"swarm-sitl up: {exc}", file=sys.stderr)
         return 2
     try:
@@ -565,7 +611,7 @@ class UpRun:
             argv += ["--seed", str(a.seed)]
         if a.flight_logs:
             argv += ["--log-dir", str(self.log_dir)]
-        return argv
+        return argv + signing_argv(a)
 
     async def run(self) -> int:
         loop = asyncio.get_running_loop()
@@ -626,6 +672,7 @@ class UpRun:
                     "speedup": self.args.speedup, "epoch": epoch,
                     "ready_after_s": round(time.monotonic() - started, 3),
                     "log_dir": str(self.log_dir),
+                    "signing": describe(getattr(self.args, "signing", None)),
                     "vehicles": [{"sysid": s, "mavlink": self.endpoints[s], "pid": self.vehicles[s].pid}
                                  for s in self.sysids]})
         observer = SwarmObserver(self.args.swarm, self.router_endpoint)
