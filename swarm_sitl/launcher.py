@@ -744,8 +744,10 @@ class UpRun:
         from rich.table import Table
         states, lost = observer.states(), observer.lost()
         t_now = self.clock.now() if self.clock else 0.0
+        signing = getattr(self.args, "signing", None)
         table = Table(title=f"swarm {self.args.swarm!r} - {self.scenario.name} - t = {t_now:.1f} s "
-                            f"(x{self.args.speedup:g}) - router {self.router_endpoint}")
+                            f"(x{self.args.speedup:g}) - router {self.router_endpoint}"
+                            + ("" if signing is None else f" - signed, key id {signing.fingerprint}"))
         for column in ("sysid", "MAVLink", "pid", "state", "mode", "armed", "x", "y", "z"):
             table.add_column(column, justify="right" if column in ("x", "y", "z") else "left")
         for sysid in self.sysids:
