@@ -79,13 +79,20 @@ def fault_run(airframe: str, motors, seed: int = 1, gap_s: float = 2.0, judge_s:
     ap = _hovering(airframe, seed)
     ref = ap._g.position.copy()
     track = []
+    sink = []                   # vertical speed down while airborne, m/s
+
+    def sample(a):
+        track.append((a.time_s, a.position.copy(), a.sim.state.euler))
+        if not a.sim.on_ground:
+            sink.append(-a.sim.state.velocity[2])
+
     t_fault = ap.time_s
     for k, m in enumerate(motors):
         if k:
-            _fly(ap, gap_s, each=lambda a: track.append((a.time_s, a.position.copy(), a.sim.state.euler)))
+            _fly(ap, gap_s, each=sample)
         assert ap.inject_motor_failure(m, 0.0).ok
     t_last = ap.time_s
-    _fly(ap, after_s, each=lambda a: track.append((a.time_s, a.position.copy(), a.sim.state.euler)))
+    _fly(ap, after_s, each=sample)
     t = np.array([s[0] for s in track])
     pos = np.array([s[1] for s in track])
     yaw = np.array([s[2][2] for s in track])
@@ -96,6 +103,9 @@ def fault_run(airframe: str, motors, seed: int = 1, gap_s: float = 2.0, judge_s:
     latencies = [ap._latencies.get(m) for m in ap.isolated_motors]
     if ap.terminated:
         outcome = "terminates (falls, leaves formation)"
+    elif ap.descending_on_failure:
+        outcome = ("lands (spin-stabilised descent, leaves formation)" if ap.sim.on_ground
+                   else "descending (spin-stabilised)")
     elif np.max(np.abs(dz[judge])) > 0.1:
         outcome = "cannot hold"
     elif np.max(dxy[judge]) > 0.2:
@@ -110,6 +120,7 @@ def fault_run(airframe: str, motors, seed: int = 1, gap_s: float = 2.0, judge_s:
         "latency_s": latencies, "predicted": controllability(ap.airframe, motors).case,
         "outcome": outcome, "altitude_lost_m": float(max(dz.max(), 0.0)),
         "drift_m": float(dxy.max()),
+        "touchdown_mps": float(sink[-1]) if sink and ap.sim.on_ground else None,
         "recovered_after_s": (None if outcome not in ("holds", "holds without yaw")
                               else float(outside.max() - t_last) if outside.size else 0.0),
         "yaw_rate_radps": float(np.mean(np.abs(np.diff(np.unwrap(yaw[judge])))) / DT) if judge.sum() > 1 else 0.0,
@@ -118,26 +129,29 @@ def fault_run(airframe: str, motors, seed: int = 1, gap_s: float = 2.0, judge_s:
     }
 
 
-EXPECTED = {"full": "holds", "no-yaw": "holds without yaw",
-            "none": "terminates (falls, leaves formation)"}
+EXPECTED = {"full": ("holds",), "no-yaw": ("holds without yaw",),
+            "none": ("terminates (falls, leaves formation)",       # either way it cannot
+                     "lands (spin-stabilised descent, leaves formation)")}   # stay airborne
 
 
 def part_vehicle(args) -> None:
     print("## single motors and pairs (full vehicle, hover at 5 m)")
     print("| airframe | failed | isolated | latency (s) | predicted | observed | as predicted | "
-          "altitude lost (m) | max drift (m) | back within 0.1 m alt / 0.2 m xy after (s) | mean yaw rate (rad/s) |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+          "altitude lost (m) | max drift (m) | back within 0.1 m alt / 0.2 m xy after (s) | "
+          "mean yaw rate (rad/s) | touchdown (m/s) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for airframe in ("hexa-pnpnpn", "hexa-ppnnpn"):
         combos = [(m,) for m in range(1, 7)] + list(itertools.combinations(range(1, 7), 2))
         for combo in combos:
             r = fault_run(airframe, combo)
             lat = ", ".join("-" if v is None else f"{v:.2f}" for v in r["latency_s"]) or "-"
-            ok = "yes" if EXPECTED[r["predicted"]] == r["outcome"] else "**no**"
+            ok = "yes" if r["outcome"] in EXPECTED[r["predicted"]] else "**no**"
             rec = "-" if r["recovered_after_s"] is None else f"{r['recovered_after_s']:.2f}"
+            down = "-" if r["touchdown_mps"] is None else f"{r['touchdown_mps']:.1f}"
             print(f"| {airframe} | {','.join(map(str, combo))} | "
                   f"{','.join(map(str, r['isolated'])) or '-'} | {lat} | {r['predicted']} | "
                   f"{r['outcome']} | {ok} | {r['altitude_lost_m']:.3f} | {r['drift_m']:.2f} | {rec} | "
-                  f"{r['yaw_rate_radps']:.1f} |", flush=True)
+                  f"{r['yaw_rate_radps']:.1f} | {down} |", flush=True)
 
 
 def part_false_alarms(args) -> None:
@@ -145,12 +159,17 @@ def part_false_alarms(args) -> None:
     ap = Autopilot(1, load_airframe("hexa-pnpnpn"), None, ManualClock(), seed=3)
     sim_s = args.minutes * 60.0
     legs = landings = 0
+    failed = args.failed_motor        # fly on a failed (isolated) motor: spinning, no landings
     wall0, cpu0 = time.perf_counter(), time.process_time()
     while ap.time_s < sim_s:
         if not ap.armed:
             assert ap.arm().ok and ap.takeoff(float(rng.uniform(1.0, 10.0))).ok
             _fly(ap, 20.0, until=lambda a: a.mode is FlightMode.HOLD)
-        if rng.random() < 0.15:
+            if failed:
+                assert ap.inject_motor_failure(failed, 0.0).ok
+                _fly(ap, 2.0)
+                assert ap.isolated_motors == (failed,) and ap.active, ap.isolated_motors
+        if not failed and rng.random() < 0.15:
             ap.land()
             _fly(ap, 30.0, until=lambda a: not a.armed)
             landings += 1
@@ -160,7 +179,9 @@ def part_false_alarms(args) -> None:
         _fly(ap, float(rng.uniform(4.0, 10.0)))
         legs += 1
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
-    print(f"## false alarms: {ap.time_s / 60:.0f} simulated minutes, {legs} legs, {landings} landings: "
+    spin = f", motor {failed} failed, spinning at {abs(ap.sim.state.body_rates[2]):.1f} rad/s at the end" \
+        if failed else ""
+    print(f"## false alarms{spin}: {ap.time_s / 60:.0f} simulated minutes, {legs} legs, {landings} landings: "
           f"{len(ap.isolated_motors)} detections {ap.isolated_motors}; "
           f"FDI CPU {ap.fdi.cpu_s / ap.time_s * 1e3:.2f} ms per simulated s "
           f"({ap.fdi.cpu_s / max(ap.fdi.substeps, 1) * 1e6:.0f} us per substep, {ap.fdi.substeps} substeps); "
@@ -449,6 +470,9 @@ def main(argv=None) -> int:
     parser.add_argument("--only", choices=sorted(PARTS), action="append")
     parser.add_argument("--runs", type=int, default=3, help="loss runs per cause")
     parser.add_argument("--minutes", type=float, default=30.0, help="fault-free flight, simulated minutes")
+    parser.add_argument("--failed-motor", type=int, choices=range(1, 7), default=None,
+                        help="false-alarms: fly with this motor failed and isolated (the body "
+                             "spins on purpose); counts any further detection")
     args = parser.parse_args(argv)
     for name in args.only or list(PARTS):
         PARTS[name](args)

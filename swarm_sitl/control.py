@@ -52,6 +52,18 @@ at 46 rad/s). With all of it, at hover on the 3-to-1 pairs it holds within 0.01 
 stays stable up to ~200 rad/s of spin (measured with the yaw drag set to 0), and follows
 reference ramps of 1 m/s within 0.75 m. At small spin the extra terms vanish and the law
 is the nested saturation above. Single/pair table: ``benchmarks/notes/faults.md``.
+
+Spin-stabilised flight (ours): once yaw is lost the heading drifts anyway (3-8 rad/s on
+PNPNPN after one motor), so the yaw loop spins the body on purpose at ``spin_rate_radps``
+(15 rad/s, reached in about a second) in the way it already drifts, instead of only
+damping the drift. Position is held as well as before (0.07 m). What it buys: should a
+second motor next to the first fail, the spinning body is stiff enough, and turns the
+unbalanced torque fast enough, that it comes down upright (tilt <= 0.25 rad) and about
+straight (drift <= 0.5 m) at ~2.3 m/s instead of flipping and falling at ~9.4 m/s. 15 rad/s
+is a compromise: the tilt bound shrinks as 1/|r| (4.6/15 = 0.31 rad), so faster spin
+trails a moving reference more (goto legs: up to 7.0 m at 15 rad/s, 9.7 m at 20).
+``spin_rate_radps = 0`` restores pure damping. Where the rotors left force a faster spin
+(3-to-1 pairs, PPNNPN 5 or 6), the request acts as damping towards 15 rad/s.
 """
 from __future__ import annotations
 
@@ -101,11 +113,17 @@ class Gains:
     max_integral_psi: float = 5.0    # rad*s
     max_gyro_accel: float = 14.0     # ours, rad/s^2: gyroscopic share of the rate loop (no-yaw)
     spin_tilt_radps: float = 4.6     # ours: no-yaw tilt bound is min(sigma1, this / |r|), rad
+    spin_rate_radps: float = 15.0    # ours: no-yaw, spin on purpose at this rate (0: only damp)
+    k_spin: float = 5.0              # ours, 1/s: yaw-rate loop towards that spin
 
     def __post_init__(self) -> None:
         for name, value in self.__dict__.items():
             if not math.isfinite(value) or value < 0.0:
                 raise ValueError(f"Gains.{name}: must be finite and >= 0, got {value}")
+
+
+#: No-yaw flight picks the way it spins once its heading drifts faster than this, rad/s.
+SPIN_SIGN_AFTER_RADPS = 0.5
 
 
 def _sat(value: float, bound: float) -> float:
@@ -125,10 +143,12 @@ class Controller:
         self.integral_z = 0.0
         self.integral_psi = 0.0
         self.attitude_ref = (0.0, 0.0)   # last (phi_ref, theta_ref), for telemetry
+        self.spin_sign = 0.0             # no-yaw: the way we spin, once chosen (+1 / -1)
 
     def reset_integrators(self) -> None:
         self.integral_z = 0.0
         self.integral_psi = 0.0
+        self.spin_sign = 0.0
 
     def update(self, state: State, ref: Reference, dt: float,
                yaw_enabled: bool = True) -> tuple[float, float, float, float]:
@@ -162,6 +182,11 @@ class Controller:
             if not state.on_ground and abs(epsi) < 0.5:
                 self.integral_psi = _sat(self.integral_psi + epsi * dt, g.max_integral_psi)
             tau_psi = self.jz * (g.kp_psi * epsi - g.kd_psi * psi_rate + g.ki_psi * self.integral_psi)
+        elif not yaw_enabled and g.spin_rate_radps > 0.0:   # no yaw authority: spin-stabilise
+            self.integral_psi = 0.0
+            if self.spin_sign == 0.0 and abs(psi_rate) > SPIN_SIGN_AFTER_RADPS:
+                self.spin_sign = 1.0 if psi_rate > 0.0 else -1.0   # the way it drifts anyway
+            tau_psi = self.jz * g.k_spin * (self.spin_sign * g.spin_rate_radps - psi_rate)
         else:                 # yaw not controlled: only damp the drift, best effort
             self.integral_psi = 0.0
             tau_psi = -self.jz * g.kd_psi * psi_rate

@@ -79,6 +79,15 @@ LOSS_OF_CONTROL_TILT_RAD = 0.8
 #: a safety net, so that a vehicle that cannot hold its place terminates rather than fly
 #: away through the formation.
 LOSS_OF_POSITION_M = 1.5
+#: ... for this long (s) while its reference is held (moves slower than HELD_REFERENCE_MPS,
+#: m/s: hovering, formation steps): on a goto leg a degraded vehicle may trail its moving
+#: reference by several metres (measured up to 7 m spinning at 15 rad/s) and still arrive.
+LOSS_OF_POSITION_S = 3.0
+HELD_REFERENCE_MPS = 0.5
+#: Below this spin (rad/s) a vehicle that can no longer hover terminates; at or above it,
+#: it comes down spin-stabilised (measured: PNPNPN adjacent pairs at ~15 rad/s touch down
+#: upright at 2.1-2.2 m/s; at ~2-7 rad/s every strategy tried flips within ~0.3 s).
+SPIN_DESCENT_MIN_RADPS = 10.0
 #: Takeoff is complete within this distance of the target altitude, m.
 TAKEOFF_ACCEPT_M = 0.1
 #: Goto / RTL return leg is complete within this horizontal distance, m.
@@ -283,6 +292,8 @@ class Autopilot:
         self._injected_at: dict[int, float] = {}     # motor -> swarm time (latency report)
         self._latencies: dict[int, float | None] = {}  # isolated motor -> detection latency, s
         self.terminated = False        # flight termination after a loss of control
+        self.descending_on_failure = False   # spin-stabilised descent, no hover left
+        self._off_position_since: float | None = None
         self.reconfigured_at_s: float | None = None   # last K(t) change seen (swarm s)
         self._base_gains = self.sim.controller.gains
         base_planner = scenario.planner if scenario is not None else PlannerParams()
@@ -395,6 +406,7 @@ class Autopilot:
                    "isolated_motors": self.isolated_motors,
                    "detection_latency_s": tuple(self._latencies.get(m) for m in self.isolated_motors),
                    "fdi_cpu_s": round(self.fdi.cpu_s, 4), "terminated": self.terminated,
+                   "descending_on_failure": self.descending_on_failure,
                    "formation_cost": None if p is None else p.last_cost,
                    "planner_steps": 0 if p is None else p.steps, **self.status},
         )
@@ -944,6 +956,7 @@ class Autopilot:
             self.fdi.clear()
             self._latencies.clear()
             self.terminated = False
+            self.descending_on_failure = False
             if not self.lost:
                 self.active = True
         self._event(Severity.INFO, "motor failure cleared" + (f": motor {motor}" if motor else ""))
@@ -983,12 +996,19 @@ class Autopilot:
         if case == "full":
             then = f"flying on {left} motors"
         elif case == "no-yaw":
-            then = "flying on with reduced yaw authority"
+            spin = self.sim.controller.gains.spin_rate_radps
+            then = "flying on with reduced yaw authority" + (
+                f" (spinning on purpose at {spin:g} rad/s)" if spin > 0 else "")
         else:
             then = f"cannot hover on {left} motors"
         self._event(Severity.CRITICAL, f"motor {d.motor} failure detected and isolated {after}; {then}")
         if case == "none":
-            self._terminate(f"motors {','.join(map(str, self.fdi.failed_motors))} failed")
+            failed = ",".join(map(str, self.fdi.failed_motors))
+            spin = abs(self.sim.state.body_rates[2])
+            if self.in_air and spin >= SPIN_DESCENT_MIN_RADPS:
+                self._spin_stabilised_descent(f"motors {failed} failed", spin)
+            else:
+                self._terminate(f"motors {failed} failed")
 
     def _check_loss_of_control(self) -> None:
         if not self.in_air:
@@ -1000,9 +1020,26 @@ class Autopilot:
         elif self.fdi.failed_motors:
             x, y, _ = self.sim.state.position
             error = math.hypot(x - self._g.position[0], y - self._g.position[1])
-            if error > LOSS_OF_POSITION_M:
+            moving = math.hypot(self._g.velocity[0], self._g.velocity[1]) > HELD_REFERENCE_MPS
+            if error <= LOSS_OF_POSITION_M or moving:
+                self._off_position_since = None     # a goto leg may lag its reference
+            elif self._off_position_since is None:
+                self._off_position_since = self._t
+            elif self._t - self._off_position_since >= LOSS_OF_POSITION_S:
                 self._terminate(f"cannot hold position on {MOTORS - len(self.fdi.failed_motors)} "
-                                f"motors ({error:.1f} m off)")
+                                f"motors ({error:.1f} m off for {LOSS_OF_POSITION_S:g} s)")
+
+    def _spin_stabilised_descent(self, reason: str, spin: float) -> None:
+        """No hover left, but the body spins fast enough that the unbalanced torque only
+        cones it (control.py, "Spin-stabilised flight"): come down where it is, out of the
+        formation for good. The loss-of-control and loss-of-position monitors still apply."""
+        self.descending_on_failure = True
+        self.active = False
+        self._event(Severity.EMERGENCY, f"{reason}: cannot hover; spin-stabilised descent "
+                                        f"where it is ({spin:.0f} rad/s); leaving formation")
+        x, y, z = self.position
+        self._g.position = np.array([x, y, z])
+        self._enter_land(reason)
 
     def _terminate(self, reason: str) -> None:
         """Flight termination: motors stopped, out of the formation for good (k_i = 0)."""

@@ -52,7 +52,8 @@ def test_the_verdict_comes_from_the_detector_not_from_the_injection():
     text = next(e for e in events if "detected" in e.text)
     assert text.severity is Severity.CRITICAL
     assert text.text == (f"motor 2 failure detected and isolated after "
-                         f"{snap.extra['detection_latency_s'][0]:.2f} s; flying on with reduced yaw authority")
+                         f"{snap.extra['detection_latency_s'][0]:.2f} s; flying on with reduced yaw "
+                         f"authority (spinning on purpose at 15 rad/s)")
     report = ap.drain_fault_reports()
     assert len(report) == 1 and report[0]["motor"] == 2 and report[0]["kind"] == "motor"
     assert report[0]["thrust"] == 0.0 and injected < report[0]["time_s"] <= injected + 0.3
@@ -78,26 +79,52 @@ def test_a_degraded_motor_is_reported_with_its_estimated_thrust():
     assert report["motor"] == 4 and 0.3 <= report["thrust"] <= 0.7
 
 
-@pytest.mark.parametrize("simultaneous", [False, True], ids=["one-after-the-other", "at-once"])
-def test_two_adjacent_motors_terminate_straight_down_and_leave_the_formation(simultaneous):
+def test_two_adjacent_motors_at_once_terminate_straight_down_and_leave_the_formation():
+    """No spin to lean on (both at once, nothing isolated): the tilt monitor terminates."""
     ap = hovering()
     where = ap.position.copy()
     assert ap.inject_motor_failure(1, 0.0).ok
-    if not simultaneous:
-        fly(ap, 2.0)
-        assert ap.active and ap.armed               # one motor: flies on
     assert ap.inject_motor_failure(2, 0.0).ok
     assert fly(ap, 1.0, until=lambda a: a.terminated)
-    assert not ap.active and not ap.armed and ap.faulty
+    assert not ap.active and not ap.armed and ap.faulty and not ap.descending_on_failure
     assert ap.neighbour_state_fields()["active"] is False
     assert any(e.severity is Severity.EMERGENCY and "flight termination" in e.text
                for e in ap.drain_events())
     assert fly(ap, 5.0, until=lambda a: a.sim.on_ground)
-    # fell where it was: 0.03 m when both were isolated, <= 0.73 m measured when the
-    # loss-of-control monitor had to catch two at once (no single column explains them)
-    assert np.hypot(*(ap.position[:2] - where[:2])) <= (1.0 if simultaneous else 0.3)
+    # fell about where it was: <= 0.73 m measured when the loss-of-control monitor had to
+    # catch two at once (no single column explains them)
+    assert np.hypot(*(ap.position[:2] - where[:2])) <= 1.0
     assert not ap.arm().ok                                      # failed motors refuse arming
     assert ap.start_formation().ok is False
+
+
+def test_a_second_adjacent_motor_brings_a_spinning_vehicle_down_upright():
+    """PNPNPN: motor 1 lost, the body spins on purpose at 15 rad/s; motor 2 then lost (no
+    hover left): a spin-stabilised descent where it is, upright, out of the formation."""
+    ap = hovering()
+    where = ap.position.copy()
+    assert ap.inject_motor_failure(1, 0.0).ok
+    fly(ap, 2.0)
+    assert ap.active and ap.armed and abs(ap.sim.state.body_rates[2]) > 12.0
+    assert ap.inject_motor_failure(2, 0.0).ok
+    assert fly(ap, 0.3, until=lambda a: a.descending_on_failure)
+    assert not ap.active and ap.mode is FlightMode.LAND and not ap.terminated
+    assert ap.neighbour_state_fields()["active"] is False
+    assert any(e.severity is Severity.EMERGENCY and "spin-stabilised descent" in e.text
+               for e in ap.drain_events())
+    tilts, sink = [], []
+
+    def watch(a):
+        roll, pitch, _ = a.sim.state.euler
+        tilts.append(math.acos(math.cos(roll) * math.cos(pitch)))
+        if not a.sim.on_ground:
+            sink.append(-a.sim.state.velocity[2])
+
+    assert fly(ap, 10.0, until=lambda a: not a.armed, each=watch)     # touched down, disarmed
+    assert not ap.terminated and ap.sim.on_ground
+    assert max(tilts) < 0.3 and max(sink) < 3.0         # measured 0.18 rad, 2.5 m/s
+    assert np.hypot(*(ap.position[:2] - where[:2])) <= 0.6
+    assert not ap.arm().ok
 
 
 def test_no_false_alarm_over_a_manoeuvring_flight():
