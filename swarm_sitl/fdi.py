@@ -30,6 +30,34 @@ ratio (GLR) isolation test, as in the actuator-FDI literature for multirotors:
    every torque the controller asks for, but then the accelerometer reads no thrust
    loss). The verdict is latched; further motors can be declared later (pairs), each
    after a hold-off that lets the residual of the previous one settle once it is dropped.
+6. Two motors at once. Two rotors failing at the same instant leave
+   ``r = -(B[:, i] a_i + B[:, j] a_j)``, which no single column explains (the best one
+   keeps 4-65 % of ``|z|^2`` at hover on these frames, 80-81 % for six PPNNPN pairs, and
+   there it can be a healthy motor). Whenever ``|z|^2 > threshold`` (never in fault-free
+   flight, so that costs nothing there) every pair of undeclared columns is fitted by least
+   squares in the whitened space: ``[x_i, x_j] = G_ij^-1 [b_i . z, b_j . z]`` with the
+   precomputed inverse of the 2x2 Gram matrix ``G_ij``, GLR ``g_ij = z^T P_ij z =
+   x_i (b_i . z) + x_j (b_j . z)``, losses ``a = -x``. A pair is admissible when both
+   losses lie in ``(0, pair_max_loss_fraction * w^2]`` (a rotor cannot lose more thrust
+   than it makes). The best admissible pair is declared (both motors, one
+   :class:`Detection` each, on the same sample) when, for ``persistence_samples``
+   samples, it stays the best with ``g_ij > threshold``, both losses at least
+   ``min_loss_fraction`` of their w^2, ``g_ij >= min_explained |z|^2``, ``g_ij`` above the
+   best single column's by ``pair_min_gain |z|^2``, above every other admissible pair's
+   by ``pair_separation`` (a GLR between the two pair hypotheses), and the same thrust
+   share shows in F. A pair candidate takes precedence over a single one; a single fault
+   never makes one (every pair containing the failed motor explains it equally well, so
+   no pair is separated from the others).
+   Pairs whose two whitened columns are nearly collinear (``1 - cos^2 <
+   pair_min_independence``) are never fitted (none on the two hexa layouts: the
+   smallest is 0.165, opposite rotors). Pairs that cannot be told apart are those whose
+   spans share a direction reachable with positive losses (:func:`aliased_pairs`): on
+   PNPNPN the three opposite pairs 1,4 / 2,5 / 3,6 all leave a pure thrust loss
+   (``b_1 + b_4 = b_2 + b_5 = b_3 + b_6``); at hover no IMU residual separates them, the
+   separation test refuses, nothing is declared (the vehicle stays level: the four rotors
+   left balance every torque). On PPNNPN, 2,4 / 3,5 and 1,3 / 2,6 share one direction
+   only at a 1:2 loss ratio (one rotor off, the other at half thrust): both rotors off at
+   equal speeds are separated.
 
 The detector is only armed while the predicted collective thrust has been at least
 ``airborne_thrust_fraction`` of the weight for ``warmup_s`` (a thrust-based land detector:
@@ -43,6 +71,7 @@ from the vehicle is the airframe's nominal constants.
 """
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from dataclasses import dataclass, field
@@ -72,19 +101,24 @@ class DetectorConfig:
     warmup_s: float = 0.5
     holdoff_s: float = 0.3                    # after a detection, before the next one
     off_below_factor: float = 0.3             # estimated remaining thrust below this: "off"
+    pair_min_gain: float = 0.1                # share of |z|^2 a pair must explain beyond the best single
+    pair_separation: float = 25.0             # GLR lead of the best pair over any other admissible pair
+    pair_max_loss_fraction: float = 1.5       # a fitted pair loss above this share of w^2 is not physical
+    pair_min_independence: float = 0.05       # 1 - cos^2 of the whitened columns; below: never fitted
 
     def __post_init__(self) -> None:
         positive = ("filter_time_constant_s", "baseline_time_constant_s", "threshold",
-                    "airborne_thrust_fraction")
+                    "airborne_thrust_fraction", "pair_max_loss_fraction")
         for name in positive:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"DetectorConfig.{name}: must be > 0, got {value!r}")
-        for name in ("warmup_s", "holdoff_s"):
+        for name in ("warmup_s", "holdoff_s", "pair_separation"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"DetectorConfig.{name}: must be >= 0, got {value!r}")
-        for name in ("min_loss_fraction", "min_explained", "min_thrust_share", "off_below_factor"):
+        for name in ("min_loss_fraction", "min_explained", "min_thrust_share", "off_below_factor",
+                     "pair_min_gain", "pair_min_independence"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and 0.0 <= value <= 1.0):
                 raise ValueError(f"DetectorConfig.{name}: must be in [0, 1], got {value!r}")
@@ -103,7 +137,10 @@ class Detection:
     (measured - predicted; N, N*m) at the decision; ``statistic``: its GLR for ``motor``;
     ``margin``: that GLR over the runner-up's; ``thrust_factor``: estimated remaining share
     of the motor's thrust (0 = off), from the fitted loss at the decision, so it is biased
-    high while the rotor is still spinning down.
+    high while the rotor is still spinning down. Two motors declared at once (a pair) give
+    two Detections with the same ``detected_at_s``, ``statistic`` (the pair's GLR) and
+    ``margin`` (over the best other pair or single column), each with its own
+    ``thrust_factor`` and ``kind``.
     """
 
     motor: int
@@ -115,8 +152,47 @@ class Detection:
     residual: tuple[float, float, float, float]
 
 
+def _whitened_columns(airframe: Airframe, sigma: Sequence[float]) -> np.ndarray:
+    """``S B`` (4 x n): the mixer's columns scaled by ``1/sigma`` per row."""
+    return airframe.mixer() / np.asarray(sigma, dtype=float)[:, None]
+
+
+def aliased_pairs(airframe: Airframe, config: DetectorConfig | None = None, *,
+                  tolerance: float = 1e-6) -> list[tuple[tuple[int, int], tuple[int, int], float]]:
+    """Pairs of motor pairs the residual cannot tell apart at some losses.
+
+    Two disjoint pairs ``(i, j)`` and ``(k, l)`` are aliased when the whitened columns
+    ``b_i, b_j, b_k, b_l`` are linearly dependent with ``a_i b_i + a_j b_j = a_k b_k + a_l
+    b_l`` for positive ``a``: losses ``(a_i, a_j)`` of the first pair leave exactly the
+    residual of losses ``(a_k, a_l)`` of the second. Returns ``((i, j), (k, l), ratio)``
+    (1-based, ``i < k``) with ``ratio = a_j / a_i`` of the shared direction: 1.0 means the
+    natural "both off at equal speeds" case is the ambiguous one. ``tolerance``: on the
+    smallest over the largest singular value of the column-normalised 4 x 4 matrix.
+    """
+    cfg = config or DetectorConfig()
+    W = _whitened_columns(airframe, cfg.sigma)
+    W = W / np.linalg.norm(W, axis=0)
+    n = W.shape[1]
+    found = []
+    for four in itertools.combinations(range(n), 4):
+        _, sv, vt = np.linalg.svd(W[:, four])
+        if sv[-1] > tolerance * sv[0]:
+            continue
+        null = vt[-1]
+        plus = [m for m, x in zip(four, null) if x > tolerance]
+        minus = [m for m, x in zip(four, null) if x < -tolerance]
+        if len(plus) != 2 or len(minus) != 2:
+            continue
+        first, second = sorted((tuple(plus), tuple(minus)))
+        weights = {m: abs(x) for m, x in zip(four, null)}
+        found.append(((first[0] + 1, first[1] + 1), (second[0] + 1, second[1] + 1),
+                      float(weights[first[1]] / weights[first[0]])))
+    return sorted(found)
+
+
 class MotorFaultDetector:
-    """Residual-based single-motor fault detector and isolator; see the module docstring."""
+    """Residual-based fault detector and isolator for one motor, or two at the same
+    instant; see the module docstring."""
 
     def __init__(self, airframe: Airframe, dt: float, config: DetectorConfig | None = None) -> None:
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0.0):
@@ -132,6 +208,19 @@ class MotorFaultDetector:
         self._inv_sigma = inv_sigma
         self._white_cols = [[b * s for b, s in zip(col, inv_sigma)] for col in self._B]
         self._col_norm_sq = [sum(v * v for v in col) for col in self._white_cols]
+        # pairs: (i, j, inverse Gram entries) with 0-based motors, collinear ones left out
+        self._pairs: list[tuple[int, int, float, float, float]] = []
+        self.collinear_pairs: tuple[tuple[int, int], ...] = ()
+        collinear = []
+        for i, j in itertools.combinations(range(self._n), 2):
+            gii, gjj = self._col_norm_sq[i], self._col_norm_sq[j]
+            gij = sum(a * b for a, b in zip(self._white_cols[i], self._white_cols[j]))
+            det = gii * gjj - gij * gij
+            if det < c.pair_min_independence * gii * gjj:
+                collinear.append((i + 1, j + 1))
+                continue
+            self._pairs.append((i, j, gjj / det, -gij / det, gii / det))
+        self.collinear_pairs = tuple(collinear)
         self._decay = math.exp(-self.dt / airframe.motor_time_constant_s)
         self._alpha = 1.0 - math.exp(-self.dt / c.filter_time_constant_s)
         self._beta = 1.0 - math.exp(-self.dt / c.baseline_time_constant_s)
@@ -153,17 +242,18 @@ class MotorFaultDetector:
         self._baseline_ready = False
         self._airborne_since: float | None = None
         self._holdoff_until = -math.inf
-        self._candidate = 0
+        self._candidate: tuple[int, ...] = ()
         self._streak = 0
         self._detections: list[Detection] = []
         self.last_statistic = 0.0
         self.last_residual = (0.0, 0.0, 0.0, 0.0)
+        self.pair_evaluations = 0                 # samples on which the pairs were fitted
 
     def clear(self) -> None:
         """Drop the declared faults (e.g. after a repair or ``clear-failure``) and re-learn
         the baseline; filters and the motor model keep running."""
         self._detections = []
-        self._candidate = 0
+        self._candidate = ()
         self._streak = 0
         self._baseline_ready = False
 
@@ -173,7 +263,7 @@ class MotorFaultDetector:
 
     @property
     def failed_motors(self) -> tuple[int, ...]:
-        """Declared motors (1-based), in order of detection."""
+        """Declared motors (1-based), in order of detection (a pair: lower number first)."""
         return tuple(d.motor for d in self._detections)
 
     @property
@@ -203,15 +293,23 @@ class MotorFaultDetector:
 
         ``omega_cmd``: rad/s per motor as the allocator commanded them (0 for a motor the
         allocation has dropped). Returns a :class:`Detection` on the sample a fault is
-        declared, else None.
+        declared, else None. On a pair it returns the lower-numbered motor's; the other
+        one is in :attr:`detections` too; callers that act on every declared motor use
+        :meth:`update_all`.
         """
+        found = self.update_all(t, imu, omega_cmd)
+        return found[0] if found else None
+
+    def update_all(self, t: float, imu: ImuSample, omega_cmd: Sequence[float]) -> tuple[Detection, ...]:
+        """As :meth:`update`, returning every motor declared on this sample: ``()``, one
+        :class:`Detection`, or two for a pair (lower motor number first)."""
         c = self.config
         mean_sq = self._predict(omega_cmd)
         gyro = imu.gyro
         last = self._last_gyro
         self._last_gyro = gyro
         if last is None:
-            return None
+            return ()
         B, dt = self._B, self.dt
         pred = [0.0, 0.0, 0.0, 0.0]
         for i, u in enumerate(mean_sq):
@@ -240,7 +338,7 @@ class MotorFaultDetector:
             self._airborne_since = None
             self._streak = 0
             self._baseline_ready = False
-            return None
+            return ()
         if self._airborne_since is None:
             self._airborne_since = t
         if not self._baseline_ready:
@@ -248,7 +346,7 @@ class MotorFaultDetector:
             if t - self._airborne_since >= c.warmup_s:
                 self._baseline_ready = True
             else:
-                return None
+                return ()
 
         residual = [fk - bk for fk, bk in zip(f, self._baseline)]
         z = [rk * s for rk, s in zip(residual, self._inv_sigma)]
@@ -277,32 +375,94 @@ class MotorFaultDetector:
                 b[k] += self._beta * (f[k] - b[k])
         if t < self._holdoff_until:
             self._streak = 0
-            return None
+            return ()
         w_sq = fw[best - 1] if best else 0.0
         suspicious = (best > 0 and best_g > c.threshold and w_sq > 0.0
                       and best_a >= c.min_loss_fraction * w_sq
                       and best_g >= c.min_explained * z_sq
                       and residual[0] <= -c.min_thrust_share * self._B[best - 1][0] * best_a)
-        if not suspicious:
+        pair = None
+        if z_sq > c.threshold:
+            self.pair_evaluations += 1
+            pair = self._fit_pairs(z, z_sq, best_g, residual, declared)
+        if pair is not None and pair[0] is not None:
+            candidate = pair[0]
+        elif suspicious and pair is None:
+            candidate = (best,)
+        else:
             self._streak = 0
-            return None
-        if best == self._candidate:
+            return ()
+        if candidate == self._candidate:
             self._streak += 1
         else:
-            self._candidate, self._streak = best, 1
+            self._candidate, self._streak = candidate, 1
         if self._streak < c.persistence_samples:
-            return None
-        factor = min(max(1.0 - best_a / w_sq, 0.0), 1.0)
-        detection = Detection(
-            motor=best, detected_at_s=float(t),
-            kind="off" if factor < c.off_below_factor else "degraded",
-            thrust_factor=factor, statistic=best_g,
-            margin=best_g / second_g if second_g > 0.0 else math.inf,
-            residual=tuple(residual))
-        self._detections.append(detection)
+            return ()
+        if pair is None:
+            fits = ((best, best_a),)
+            statistic, margin = best_g, best_g / second_g if second_g > 0.0 else math.inf
+        else:
+            (i, j), statistic, a_i, a_j, rival = pair
+            fits = ((i, a_i), (j, a_j))
+            margin = statistic / rival if rival > 0.0 else math.inf
+        found = []
+        for motor, loss in fits:
+            factor = min(max(1.0 - loss / fw[motor - 1], 0.0), 1.0)
+            found.append(Detection(
+                motor=motor, detected_at_s=float(t),
+                kind="off" if factor < c.off_below_factor else "degraded",
+                thrust_factor=factor, statistic=statistic, margin=margin,
+                residual=tuple(residual)))
+        self._detections.extend(found)
         self._holdoff_until = t + c.holdoff_s
-        self._candidate, self._streak = 0, 0
-        return detection
+        self._candidate, self._streak = (), 0
+        return tuple(found)
+
+    def _fit_pairs(self, z: list[float], z_sq: float, best_single_g: float,
+                   residual: list[float], declared: tuple[int, ...]):
+        """Least-squares fit of every admissible pair of undeclared columns to ``z``.
+
+        Returns ``((i, j), g, a_i, a_j, rival_g)`` (1-based motors, fitted losses in w^2
+        units, ``rival_g`` the larger of the best other admissible pair's and the best
+        single column's GLR) for a pair that passes every declaration gate on this sample
+        (module docstring, step 6); ``(None, g, a_i, a_j, rival_g)`` when the best pair
+        has both losses and beats the single column by ``pair_min_gain`` but is not (yet)
+        separated from the others: two motors are going, so no single one is declared;
+        else None.
+        """
+        c = self.config
+        fw = self._filtered_w_sq
+        cols, n = self._white_cols, self._col_norm_sq
+        dots = [col[0] * z[0] + col[1] * z[1] + col[2] * z[2] + col[3] * z[3] for col in cols]
+        cap = c.pair_max_loss_fraction
+        best = None
+        best_g = second_g = 0.0
+        for i, j, inv_ii, inv_ij, inv_jj in self._pairs:
+            if i + 1 in declared or j + 1 in declared:
+                continue
+            di, dj = dots[i], dots[j]
+            a_i = -(inv_ii * di + inv_ij * dj)
+            a_j = -(inv_ij * di + inv_jj * dj)
+            if not (0.0 < a_i <= cap * fw[i] and 0.0 < a_j <= cap * fw[j]):
+                continue
+            g = -(a_i * di + a_j * dj)
+            if g > best_g:
+                best, best_g, second_g = (i, j, a_i, a_j), g, best_g
+            elif g > second_g:
+                second_g = g
+        if best is None:
+            return None
+        i, j, a_i, a_j = best
+        if not (a_i >= c.min_loss_fraction * fw[i] and a_j >= c.min_loss_fraction * fw[j]
+                and best_g - best_single_g >= max(c.pair_min_gain * z_sq, c.pair_separation)):
+            return None
+        B = self._B
+        rival = max(second_g, best_single_g)
+        if (best_g > c.threshold and best_g >= c.min_explained * z_sq
+                and best_g - second_g >= c.pair_separation
+                and residual[0] <= -c.min_thrust_share * (B[i][0] * a_i + B[j][0] * a_j)):
+            return (i + 1, j + 1), best_g, a_i, a_j, rival
+        return None, best_g, a_i, a_j, rival
 
 
 def commanded_speeds(vehicle) -> tuple[float, ...]:
@@ -337,18 +497,22 @@ class FaultTolerantLoop:
     detections: list = field(default_factory=list)
 
     def step(self, reference, armed: bool = True) -> Detection | None:
+        """One substep; returns the Detection made on it (a pair: the lower motor's, both
+        are appended to :attr:`detections` and dropped), else None."""
         v = self.vehicle
         v.step(reference, v.physics_dt, armed)
         self.time_s += v.physics_dt
         sample = self.imu.sample(self.time_s, v.state)
-        detection = self.detector.update(self.time_s, sample, commanded_speeds(v))
-        if detection is not None:
-            self.detections.append(detection)
-            if self.isolate:
-                weights = list(v.allocation_weights)
+        found = self.detector.update_all(self.time_s, sample, commanded_speeds(v))
+        if not found:
+            return None
+        self.detections.extend(found)
+        if self.isolate:
+            weights = list(v.allocation_weights)
+            for detection in found:
                 weights[detection.motor - 1] = 0.0
-                v.set_allocation_weights(weights)
-        return detection
+            v.set_allocation_weights(weights)
+        return found[0]
 
 
 # --- closed-loop evaluation ----------------------------------------------------------------
@@ -601,13 +765,14 @@ class OnboardFdi:
             now = t + k * h
             c0 = time.process_time()
             sample = self.imu.sample(now, v.state)
-            detection = self.detector.update(now, sample, commanded_speeds(v))
+            declared = self.detector.update_all(now, sample, commanded_speeds(v))
             self.cpu_s += time.process_time() - c0
-            if detection is not None:
+            if declared:
                 weights = list(v.allocation_weights)
-                weights[detection.motor - 1] = 0.0
+                for detection in declared:
+                    weights[detection.motor - 1] = 0.0
                 v.set_allocation_weights(weights)
-                found.append(detection)
+                found.extend(declared)
         self.substeps += k
         return found
 

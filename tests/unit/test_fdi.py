@@ -96,7 +96,8 @@ def test_the_detector_is_idle_while_disarmed_or_on_the_ground():
     idle = (af.omega_min_radps,) * 6
     for k in range(200):
         assert det.update(2 + k * 0.01, rest, idle) is None
-    assert not det.armed
+        assert det.update_all(4 + k * 0.01, rest, idle) == ()
+    assert not det.armed and det.pair_evaluations == 0
 
 
 def test_second_motor_is_found_after_the_first_and_clear_reset_forget():
@@ -125,6 +126,14 @@ def test_bad_input_names_what_is_wrong():
         DetectorConfig(sigma=(1.0, 1.0, 1.0))
     with pytest.raises(ValueError, match="min_loss_fraction"):
         DetectorConfig(min_loss_fraction=1.5)
+    with pytest.raises(ValueError, match="pair_max_loss_fraction"):
+        DetectorConfig(pair_max_loss_fraction=0.0)
+    with pytest.raises(ValueError, match="pair_separation"):
+        DetectorConfig(pair_separation=-1.0)
+    with pytest.raises(ValueError, match="pair_min_gain"):
+        DetectorConfig(pair_min_gain=2.0)
+    with pytest.raises(ValueError, match="pair_min_independence"):
+        DetectorConfig(pair_min_independence=-0.1)
     det = MotorFaultDetector(af, 0.01)
     sample = ImuSample(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 9.8))
     with pytest.raises(ValueError, match="omega_cmd"):
