@@ -31,23 +31,34 @@ ratio (GLR) isolation test, as in the actuator-FDI literature for multirotors:
    loss). The verdict is latched; further motors can be declared later (pairs), each
    after a hold-off that lets the residual of the previous one settle once it is dropped.
 6. Two motors at once. Two rotors failing at the same instant leave
-   ``r = -(B[:, i] a_i + B[:, j] a_j)``, which no single column explains (the best one
-   keeps 4-65 % of ``|z|^2`` at hover on these frames, 80-81 % for six PPNNPN pairs, and
-   there it can be a healthy motor). Whenever ``|z|^2 > threshold`` (never in fault-free
-   flight, so that costs nothing there) every pair of undeclared columns is fitted by least
-   squares in the whitened space: ``[x_i, x_j] = G_ij^-1 [b_i . z, b_j . z]`` with the
-   precomputed inverse of the 2x2 Gram matrix ``G_ij``, GLR ``g_ij = z^T P_ij z =
-   x_i (b_i . z) + x_j (b_j . z)``, losses ``a = -x``. A pair is admissible when both
-   losses lie in ``(0, pair_max_loss_fraction * w^2]`` (a rotor cannot lose more thrust
-   than it makes). The best admissible pair is declared (both motors, one
-   :class:`Detection` each, on the same sample) when, for ``persistence_samples``
-   samples, it stays the best with ``g_ij > threshold``, both losses at least
-   ``min_loss_fraction`` of their w^2, ``g_ij >= min_explained |z|^2``, ``g_ij`` above the
-   best single column's by ``pair_min_gain |z|^2``, above every other admissible pair's
-   by ``pair_separation`` (a GLR between the two pair hypotheses), and the same thrust
-   share shows in F. A pair candidate takes precedence over a single one; a single fault
-   never makes one (every pair containing the failed motor explains it equally well, so
-   no pair is separated from the others).
+   ``r = -(B[:, i] a_i + B[:, j] a_j)``, which no single column explains: at hover the
+   best one keeps 4-65 % of ``|z|^2``, except on PPNNPN 1,2 / 3,4 (80 %) and 1,3 / 2,4 /
+   2,6 / 3,5 (81 %, and the best column is a healthy motor). Whenever ``|z|^2 >
+   threshold`` (in 30 fault-free minutes: 0-1 samples with the "vibration" IMU, ~1 % of
+   them with doubled vibration or a mismatched model; benchmarks/notes/fdi.md) every pair
+   of undeclared columns is fitted by least squares in the whitened space:
+   ``[x_i, x_j] = G_ij^-1 [b_i . z, b_j . z]`` with the precomputed inverse of the 2x2
+   Gram matrix ``G_ij``, GLR ``g_ij = z^T P_ij z = x_i (b_i . z) + x_j (b_j . z)``,
+   losses ``a = -x``. A pair is admissible when both losses lie in
+   ``(0, pair_max_loss_fraction * w^2]`` (a rotor cannot lose more thrust than it makes).
+   The best admissible pair *stands out* when both its losses are at least
+   ``min_loss_fraction`` of their w^2 and its GLR beats the best single column's by
+   ``max(pair_min_gain |z|^2, pair_separation)``; it is the candidate when it also has
+   ``g_ij > threshold``, ``g_ij >= min_explained |z|^2``, a lead of ``pair_separation``
+   (a GLR between the two pair hypotheses) over every other admissible pair, the
+   thrust-share test of step 5 with ``a_i + a_j``, and *evidence*: the fitted wrench
+   ``B_i a_i + B_j a_j`` whitened by ``pair_sigma`` has a squared norm above the
+   threshold. ``pair_sigma`` is ``sigma`` with yaw at 0.075 N*m instead of 0.03, 1.3 x the
+   measured fault-free yaw residual std (0.057 N*m): with the single test's optimistic
+   yaw scale, a thrust dip plus yaw noise looks like two same-spin opposite rotors at half
+   thrust (PPNNPN 2,5 / 3,6, whose summed column is pure thrust + yaw), and did so, up to 6
+   samples in a row, in 30 fault-free minutes with doubled vibration. A pair candidate
+   takes the place of a single one, and a pair that stands out without being a candidate
+   (yet) holds any single decision back (two motors are going; naming one of them, or a
+   healthy one, is worse than waiting). After ``persistence_samples`` samples of the same pair, both
+   motors are declared on that sample (one :class:`Detection` each). A single fault
+   never makes a pair stand out: every pair containing the failed motor explains it
+   alike, so the extra column gains only noise.
    Pairs whose two whitened columns are nearly collinear (``1 - cos^2 <
    pair_min_independence``) are never fitted (none on the two hexa layouts: the
    smallest is 0.165, opposite rotors). Pairs that cannot be told apart are those whose
@@ -55,9 +66,9 @@ ratio (GLR) isolation test, as in the actuator-FDI literature for multirotors:
    PNPNPN the three opposite pairs 1,4 / 2,5 / 3,6 all leave a pure thrust loss
    (``b_1 + b_4 = b_2 + b_5 = b_3 + b_6``); at hover no IMU residual separates them, the
    separation test refuses, nothing is declared (the vehicle stays level: the four rotors
-   left balance every torque). On PPNNPN, 2,4 / 3,5 and 1,3 / 2,6 share one direction
-   only at a 1:2 loss ratio (one rotor off, the other at half thrust): both rotors off at
-   equal speeds are separated.
+   left balance every torque; it sinks). On PPNNPN, 2,4 / 3,5 and 1,3 / 2,6 share one
+   direction only at a 1:2 loss ratio (one rotor off, the other at half thrust): both
+   rotors off at equal speeds are separated.
 
 The detector is only armed while the predicted collective thrust has been at least
 ``airborne_thrust_fraction`` of the weight for ``warmup_s`` (a thrust-based land detector:
@@ -101,6 +112,9 @@ class DetectorConfig:
     warmup_s: float = 0.5
     holdoff_s: float = 0.3                    # after a detection, before the next one
     off_below_factor: float = 0.3             # estimated remaining thrust below this: "off"
+    # residual scales the fitted pair wrench is weighed against (its evidence): sigma, but
+    # yaw at 1.3 x its measured fault-free std (0.057 N*m); module docstring, step 6
+    pair_sigma: tuple[float, float, float, float] = (0.8, 0.05, 0.05, 0.075)
     pair_min_gain: float = 0.1                # share of |z|^2 a pair must explain beyond the best single
     pair_separation: float = 25.0             # GLR lead of the best pair over any other admissible pair
     pair_max_loss_fraction: float = 1.5       # a fitted pair loss above this share of w^2 is not physical
@@ -124,6 +138,8 @@ class DetectorConfig:
                 raise ValueError(f"DetectorConfig.{name}: must be in [0, 1], got {value!r}")
         if len(self.sigma) != 4 or not all(math.isfinite(s) and s > 0 for s in self.sigma):
             raise ValueError(f"DetectorConfig.sigma: must be 4 numbers > 0, got {self.sigma!r}")
+        if len(self.pair_sigma) != 4 or not all(math.isfinite(s) and s > 0 for s in self.pair_sigma):
+            raise ValueError(f"DetectorConfig.pair_sigma: must be 4 numbers > 0, got {self.pair_sigma!r}")
         if not (isinstance(self.persistence_samples, int) and self.persistence_samples >= 1):
             raise ValueError(f"DetectorConfig.persistence_samples: must be an int >= 1, "
                              f"got {self.persistence_samples!r}")
@@ -163,15 +179,15 @@ def aliased_pairs(airframe: Airframe, config: DetectorConfig | None = None, *,
 
     Two disjoint pairs ``(i, j)`` and ``(k, l)`` are aliased when the whitened columns
     ``b_i, b_j, b_k, b_l`` are linearly dependent with ``a_i b_i + a_j b_j = a_k b_k + a_l
-    b_l`` for positive ``a``: losses ``(a_i, a_j)`` of the first pair leave exactly the
-    residual of losses ``(a_k, a_l)`` of the second. Returns ``((i, j), (k, l), ratio)``
-    (1-based, ``i < k``) with ``ratio = a_j / a_i`` of the shared direction: 1.0 means the
-    natural "both off at equal speeds" case is the ambiguous one. ``tolerance``: on the
-    smallest over the largest singular value of the column-normalised 4 x 4 matrix.
+    b_l`` for positive ``a`` (w^2 units): losses ``(a_i, a_j)`` of the first pair leave
+    exactly the residual of losses ``(a_k, a_l)`` of the second, whatever the whitening.
+    Returns ``((i, j), (k, l), ratio)`` (1-based, ``i < k``) with ``ratio = a_j / a_i`` of
+    the shared direction: 1.0 means the natural "both off at equal speeds" case is the
+    ambiguous one. ``tolerance``: on the smallest over the largest singular value of the
+    whitened 4 x 4 matrix.
     """
     cfg = config or DetectorConfig()
     W = _whitened_columns(airframe, cfg.sigma)
-    W = W / np.linalg.norm(W, axis=0)
     n = W.shape[1]
     found = []
     for four in itertools.combinations(range(n), 4):
@@ -208,9 +224,9 @@ class MotorFaultDetector:
         self._inv_sigma = inv_sigma
         self._white_cols = [[b * s for b, s in zip(col, inv_sigma)] for col in self._B]
         self._col_norm_sq = [sum(v * v for v in col) for col in self._white_cols]
-        # pairs: (i, j, inverse Gram entries) with 0-based motors, collinear ones left out
+        # pairs (step 6): (i, j, inverse Gram entries), 0-based motors, collinear ones left out
+        self._pair_inv_sigma = [1.0 / s for s in c.pair_sigma]
         self._pairs: list[tuple[int, int, float, float, float]] = []
-        self.collinear_pairs: tuple[tuple[int, int], ...] = ()
         collinear = []
         for i, j in itertools.combinations(range(self._n), 2):
             gii, gjj = self._col_norm_sq[i], self._col_norm_sq[j]
@@ -220,7 +236,8 @@ class MotorFaultDetector:
                 collinear.append((i + 1, j + 1))
                 continue
             self._pairs.append((i, j, gjj / det, -gij / det, gii / det))
-        self.collinear_pairs = tuple(collinear)
+        #: pairs never fitted: 1 - cos^2 of their whitened columns < pair_min_independence
+        self.collinear_pairs: tuple[tuple[int, int], ...] = tuple(collinear)
         self._decay = math.exp(-self.dt / airframe.motor_time_constant_s)
         self._alpha = 1.0 - math.exp(-self.dt / c.filter_time_constant_s)
         self._beta = 1.0 - math.exp(-self.dt / c.baseline_time_constant_s)
@@ -418,21 +435,20 @@ class MotorFaultDetector:
         self._candidate, self._streak = (), 0
         return tuple(found)
 
-    def _fit_pairs(self, z: list[float], z_sq: float, best_single_g: float,
+    def _fit_pairs(self, z: list[float], z_sq: float, single_g: float,
                    residual: list[float], declared: tuple[int, ...]):
-        """Least-squares fit of every admissible pair of undeclared columns to ``z``.
+        """Least-squares fit of every admissible pair of undeclared columns to ``z``
+        (module docstring, step 6); ``single_g``: the best single column's GLR.
 
         Returns ``((i, j), g, a_i, a_j, rival_g)`` (1-based motors, fitted losses in w^2
         units, ``rival_g`` the larger of the best other admissible pair's and the best
-        single column's GLR) for a pair that passes every declaration gate on this sample
-        (module docstring, step 6); ``(None, g, a_i, a_j, rival_g)`` when the best pair
-        has both losses and beats the single column by ``pair_min_gain`` but is not (yet)
-        separated from the others: two motors are going, so no single one is declared;
-        else None.
+        single column's GLR) for a pair that passes every declaration gate on this
+        sample; ``(None, g, a_i, a_j, rival_g)`` when the best pair stands out but is not
+        (yet) a candidate: two motors are going, so no single one is declared; else None.
         """
         c = self.config
         fw = self._filtered_w_sq
-        cols, n = self._white_cols, self._col_norm_sq
+        cols = self._white_cols
         dots = [col[0] * z[0] + col[1] * z[1] + col[2] * z[2] + col[3] * z[3] for col in cols]
         cap = c.pair_max_loss_fraction
         best = None
@@ -454,11 +470,14 @@ class MotorFaultDetector:
             return None
         i, j, a_i, a_j = best
         if not (a_i >= c.min_loss_fraction * fw[i] and a_j >= c.min_loss_fraction * fw[j]
-                and best_g - best_single_g >= max(c.pair_min_gain * z_sq, c.pair_separation)):
+                and best_g - single_g >= max(c.pair_min_gain * z_sq, c.pair_separation)):
             return None
         B = self._B
-        rival = max(second_g, best_single_g)
-        if (best_g > c.threshold and best_g >= c.min_explained * z_sq
+        rival = max(second_g, single_g)
+        # the fitted loss wrench against the conservative pair_sigma noise model
+        evidence = sum(((B[i][k] * a_i + B[j][k] * a_j) * s) ** 2
+                       for k, s in enumerate(self._pair_inv_sigma))
+        if (best_g > c.threshold and evidence > c.threshold and best_g >= c.min_explained * z_sq
                 and best_g - second_g >= c.pair_separation
                 and residual[0] <= -c.min_thrust_share * (B[i][0] * a_i + B[j][0] * a_j)):
             return (i + 1, j + 1), best_g, a_i, a_j, rival

@@ -134,6 +134,8 @@ def test_bad_input_names_what_is_wrong():
         DetectorConfig(pair_min_gain=2.0)
     with pytest.raises(ValueError, match="pair_min_independence"):
         DetectorConfig(pair_min_independence=-0.1)
+    with pytest.raises(ValueError, match="pair_sigma"):
+        DetectorConfig(pair_sigma=(0.8, 0.05, 0.05, 0.0))
     det = MotorFaultDetector(af, 0.01)
     sample = ImuSample(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 9.8))
     with pytest.raises(ValueError, match="omega_cmd"):

@@ -136,3 +136,42 @@ def test_a_degraded_pair_never_names_a_healthy_motor(pair):
     run = fly_with_motor_failures("hexa-ppnnpn", [(0.0, pair[0], 0.5), (0.0, pair[1], 0.5)],
                                   duration_s=1.0, seed=4, noise=VIBRATION, settle_s=2.0)
     assert set(d.motor for d in run.detections) <= set(pair)
+
+
+def pair_verdict(airframe, residual, **config):
+    """What the pair test makes of one filtered residual at hover (w^2 all at hover)."""
+    af = load_airframe(airframe)
+    det = MotorFaultDetector(af, 0.01, DetectorConfig(**config))
+    det._filtered_w_sq = [af.hover_omega_radps ** 2] * 6
+    z = [r / s for r, s in zip(residual, det.config.sigma)]
+    dots = [sum(b * v for b, v in zip(col, z)) for col in det._white_cols]
+    single = max(d * d / n for d, n in zip(dots, det._col_norm_sq) if d < 0.0)
+    return det._fit_pairs(z, sum(v * v for v in z), single, list(residual), ())
+
+
+def hover_loss(airframe, *motors, scale=1.0):
+    af = load_airframe(airframe)
+    B = af.mixer()
+    return [-scale * sum(B[k, m - 1] for m in motors) * af.hover_omega_radps ** 2 for k in range(4)]
+
+
+def test_the_pair_test_on_single_residuals():
+    verdict = pair_verdict("hexa-ppnnpn", hover_loss("hexa-ppnnpn", 3, 6))
+    assert verdict[0] == (3, 6) and verdict[2] == pytest.approx(verdict[3])
+    # one motor: every pair with it explains it alike, none stands out
+    assert pair_verdict("hexa-ppnnpn", hover_loss("hexa-ppnnpn", 2)) is None
+    # PNPNPN 1,4 (a pure thrust loss, even once the controller asks 1.3 x for it): three
+    # pairs fit it exactly, so it stands out against the single columns but is no candidate
+    verdict = pair_verdict("hexa-pnpnpn", hover_loss("hexa-pnpnpn", 1, 4, scale=1.3))
+    assert verdict is not None and verdict[0] is None
+
+
+def test_yaw_noise_with_a_thrust_dip_is_not_two_half_lost_rotors():
+    """Seen in a fault-free flight with doubled vibration: about -1.6 N and -0.33 N*m.
+    Against the single test's yaw scale (0.03 N*m) it fits PPNNPN 3,6 at ~50 % each;
+    against the measured yaw noise (pair_sigma) it carries too little evidence to be a
+    candidate."""
+    dip = (-1.6, 0.0, 0.0, -0.33)
+    assert pair_verdict("hexa-ppnnpn", dip, pair_sigma=DetectorConfig().sigma)[0] == (3, 6)
+    verdict = pair_verdict("hexa-ppnnpn", dip)
+    assert verdict is not None and verdict[0] is None
