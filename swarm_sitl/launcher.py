@@ -47,6 +47,7 @@ from swarm_sitl.argtypes import positive_number
 from swarm_sitl.bus import SwarmObserver
 from swarm_sitl.bus.config import BusConfigError, check_swarm_name
 from swarm_sitl.clock import ScaledClock
+from swarm_sitl.lifeline import PARENT_ENV, child_environment
 from swarm_sitl.mavlink.signing import SigningError, UnsignedPolicy, config_from_sources, describe
 
 DEFAULT_SCENARIO = "six-agents"
@@ -266,7 +267,8 @@ class ForkServer:
                     sys.executable, "-m", "swarm_sitl.forkserver", str(theirs.fileno()),
                     stdin=asyncio.subprocess.DEVNULL, stdout=log_file, stderr=log_file,
                     pass_fds=(theirs.fileno(),), start_new_session=True,
-                    env={**os.environ, "PYTHONUNBUFFERED": "1", "OPENBLAS_NUM_THREADS": "1"})
+                    env={**{k: v for k, v in os.environ.items() if k != PARENT_ENV},
+                         "PYTHONUNBUFFERED": "1", "OPENBLAS_NUM_THREADS": "1"})
         except BaseException:
             ours.close()
             raise
@@ -378,8 +380,8 @@ class Fleet:
         with open(log_path, "ab") as log_file:
             process = await asyncio.create_subprocess_exec(
                 *argv, stdin=asyncio.subprocess.DEVNULL, stdout=asyncio.subprocess.PIPE,
-                stderr=log_file, start_new_session=True,
-                env={**os.environ, "PYTHONUNBUFFERED": "1"})
+                stderr=log_file, start_new_session=True,   # stops with us: swarm_sitl.lifeline
+                env=child_environment({**os.environ, "PYTHONUNBUFFERED": "1"}))
         child = ChildProcess(name, process, log_path)
         child.reader = asyncio.create_task(self._read(child), name=f"read-{name}")
         self.children.append(child)

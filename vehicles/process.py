@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 
 from swarm_sitl.argtypes import number, positive_number
 from swarm_sitl.clock import ScaledClock
+from swarm_sitl.lifeline import stop_with_launcher
 
 TICK_DT_S = 0.01            # simulated seconds per autopilot tick (control + physics step)
 WAKE_PERIOD_S = 0.05        # wall seconds between wake-ups of the physics loop (5 ticks at
@@ -367,6 +368,7 @@ def _loop_stats(physics: PhysicsLoop, sysid: int, stop_asked: float) -> dict:
 def main(argv: list[str] | None = None) -> int:
     """The ``swarm-vehicle`` entry point. Returns 2 on a bad command line; after a run it
     exits the process itself (see :func:`_exit_now`); in-process callers use :func:`run_vehicle`."""
+    stop_with_launcher()          # started by ``swarm-sitl up --spawn exec``: die with it
     try:
         cfg = parse_config(argv)
     except UsageError as exc:

@@ -17,6 +17,7 @@ import threading
 
 import zenoh
 
+from ..lifeline import stop_with_launcher
 from .config import BusConfigError, DEFAULT_ROUTER, check_endpoint, session_config
 
 
@@ -37,6 +38,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    stop_with_launcher()          # started by ``swarm-sitl up``: stop when it is gone
     stop = threading.Event()
     for signum in (signal.SIGTERM, signal.SIGINT):
         signal.signal(signum, lambda *_: stop.set())

@@ -3,10 +3,11 @@
 A pymavlink ground station on the chosen GCS port must hear six HEXAROTOR heartbeats; the
 fleet must take off and reach the circle around Pd with no pair ever closer than the safety
 distance c = 1 m (what the launcher's report measures from the Zenoh states); and stopping
-the launcher (SIGINT or SIGTERM) must leave no child behind.
+the launcher (SIGINT or SIGTERM, or a SIGKILL it cannot act on) must leave no child behind.
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import signal
@@ -81,6 +82,13 @@ def pid_gone(pid: int) -> bool:
         return True
 
 
+def _cmdline(pid: int) -> str:
+    with contextlib.suppress(OSError):
+        with open(f"/proc/{pid}/cmdline") as f:
+            return f.read().replace("\0", " ")[:100]
+    return "?"
+
+
 def child_pids(up_event: dict) -> list[int]:
     return [v["pid"] for v in up_event["vehicles"]] + [up_event["router_pid"]]
 
@@ -125,6 +133,31 @@ def test_stopping_the_launcher_stops_every_child(procs, unique_swarm, signum):
     assert stopped["code"] == 0
     for pid in pids:
         assert pid_gone(pid), f"child {pid} survived the launcher's {signum.name}"
+
+
+@pytest.mark.parametrize("spawn", ["fork", "exec"])
+def test_a_sigkilled_launcher_leaves_no_child_behind(procs, unique_swarm, spawn):
+    """SIGKILL gives the launcher no chance to stop anyone: the router and exec'ed vehicles
+    get SIGKILL from the kernel (swarm_sitl.lifeline), forked ones are stopped by the fork
+    server when its socket to the launcher closes."""
+    launcher = procs.start(up_argv(unique_swarm, free_udp_port(), "--speedup", "2",
+                                   "--spawn", spawn), name=f"swarm-sitl up ({spawn})")
+    up = launcher.wait_json(lambda o: o.get("event") == "up", 60)
+    pids = child_pids(up)
+    assert len(pids) == 7 and not any(pid_gone(p) for p in pids)
+    try:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(launcher.pid, signal.SIGKILL)
+        deadline = time.monotonic() + 20
+        while not all(pid_gone(p) for p in pids) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        left = {p: _cmdline(p) for p in pids if not pid_gone(p)}
+        assert not left, f"still running 20 s after the launcher's SIGKILL ({spawn}): {left}"
+    finally:                       # each child is its own process group: never leak one
+        for pid in pids:
+            if not pid_gone(pid):
+                with contextlib.suppress(ProcessLookupError, PermissionError):
+                    os.killpg(pid, signal.SIGKILL)
 
 
 def test_bad_scenario_is_one_clear_line(procs, unique_swarm):
