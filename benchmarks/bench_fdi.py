@@ -4,7 +4,13 @@ pair motor loss on both layouts. Prints Markdown (the tables of benchmarks/notes
 
     python benchmarks/bench_fdi.py                  # everything (~10 min on 2 cores)
     python benchmarks/bench_fdi.py --quick          # 2 seeds, 3-min flights
-    python benchmarks/bench_fdi.py --only pairs     # latency | false-alarms | pairs
+    python benchmarks/bench_fdi.py --only pairs     # latency | false-alarms | pairs | simultaneous | cpu
+
+"simultaneous": two motors off at the same instant, all 15 pairs on both layouts, at
+hover and in cruise. "cpu": the detector alone (``MotorFaultDetector.update``) replayed
+over a recorded fault-free manoeuvring flight and over the samples after a simultaneous
+pair loss, in us per sample (it uses only ``update``, so it also runs against an older
+``swarm_sitl`` on PYTHONPATH for a before/after figure).
 """
 from __future__ import annotations
 
@@ -96,7 +102,7 @@ def _false_alarm_case(args):
     rng = np.random.default_rng(seed)
     duration = minutes * 60.0
     plan = list(manoeuvre_plan(rng, duration))
-    alarms, peak, airborne_s, steps, landings = 0, 0.0, 0.0, 0, 0
+    peak, peak_energy, airborne_s, steps, landings = 0.0, 0.0, 0.0, 0, 0
     ref = Reference((0.0, 0.0, 3.0))
     leg = 0
     t0 = time.perf_counter()
@@ -110,13 +116,17 @@ def _false_alarm_case(args):
             else:
                 ref = target
             leg += 1
-        if loop.step(ref) is not None:
-            alarms += 1
+        loop.step(ref)
         airborne_s = 0.0 if vehicle.on_ground else airborne_s + dt
         if airborne_s > 0.2:
             peak = max(peak, loop.detector.last_statistic)
+            energy = sum((r / s) ** 2 for r, s in zip(loop.detector.last_residual,
+                                                      loop.detector.config.sigma))
+            peak_energy = max(peak_energy, energy)
         steps += 1
-    return (airframe, noise_name, mismatch, minutes, alarms, peak, len(plan), landings,
+    alarms = len(loop.detections)
+    return (airframe, noise_name, mismatch, minutes, alarms, peak, peak_energy,
+            getattr(loop.detector, "pair_evaluations", 0), len(plan), landings,
             (time.perf_counter() - t0) / steps * 1e6)
 
 
@@ -124,10 +134,13 @@ def false_alarm_table(minutes: float, pool) -> str:
     cases = [(a, n, minutes, 100 + i, False) for i, a in enumerate(AIRFRAMES) for n in NOISES]
     cases += [(a, "vibration", minutes, 200 + i, True) for i, a in enumerate(AIRFRAMES)]
     out = ["| airframe | IMU noise | detector model | simulated | legs (landings) | false alarms "
-           "| peak GLR airborne (threshold 100) | us/step |", "|---|---|---|---|---|---|---|---|"]
-    for a, n, mis, mins, alarms, peak, legs, landings, us in pool.map(_false_alarm_case, cases):
+           "| peak GLR airborne (threshold 100) | peak abs(z)^2 airborne | samples with pair fits "
+           "| us/step |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for a, n, mis, mins, alarms, peak, energy, fits, legs, landings, us in pool.map(
+            _false_alarm_case, cases):
         out.append(f"| {a} | {n} | {'kf+5%, kt-10%, m+3%, J+10%, T-20%' if mis else 'exact'} "
-                   f"| {mins:g} min | {legs} ({landings}) | {alarms} | {peak:.1f} | {us:.0f} |")
+                   f"| {mins:g} min | {legs} ({landings}) | {alarms} | {peak:.1f} | {energy:.1f} "
+                   f"| {fits} | {us:.0f} |")
     return "\n".join(out)
 
 
@@ -156,16 +169,124 @@ def _any_case(args):
     return airframe, motors, run
 
 
+def _simultaneous_case(args):
+    airframe, pair, seed, moving = args
+    kw = dict(reference=cruise, settle_s=4.0, tolerance_m=0.5) if moving else {}
+    run = fly_with_motor_failures(airframe, [(0.0, m, 0.0) for m in pair], duration_s=5.0,
+                                  seed=seed, noise=NOISES["vibration"], **kw)
+    declared = tuple(sorted(d.motor for d in run.detections))
+    latency = max((d.detected_at_s for d in run.detections), default=None)
+    if latency is not None:
+        latency -= kw.get("settle_s", 3.0)
+    return airframe, pair, moving, declared, latency, run.outcome, run.controllability
+
+
+def simultaneous_table(seeds: int, pool) -> str:
+    """Two motors off at the same instant: what is declared, when, and what follows."""
+    from swarm_sitl.airframe import load_airframe
+    from swarm_sitl.fdi import aliased_pairs
+
+    aliased = {a: {p for q in aliased_pairs(load_airframe(a)) if abs(q[2] - 1.0) < 1e-6
+                   for p in q[:2]} for a in AIRFRAMES}
+    cases = [(a, p, s, mv) for a in AIRFRAMES for p in itertools.combinations(range(1, 7), 2)
+             for mv in (False, True) for s in range(seeds)]
+    rows = {}
+    for a, p, mv, declared, lat, outcome, case in pool.map(_simultaneous_case, cases):
+        rows.setdefault((a, p, mv), []).append((declared, lat, outcome, case))
+    out = ["| airframe | pair | flight | aliased at equal losses | declared exactly the pair "
+           "| other declarations | latency median / max (s) | predicted | observed (per seed) |",
+           "|---|---|---|---|---|---|---|---|---|"]
+    for (a, p, mv), runs in rows.items():
+        exact = sum(1 for r in runs if r[0] == p)
+        other = sorted({r[0] for r in runs if r[0] != p})
+        lat = [r[1] for r in runs if r[0] == p]
+        lat_s = f"{statistics.median(lat):.2f} / {max(lat):.2f}" if lat else "-"
+        observed = ", ".join(sorted({r[2] for r in runs}))
+        out.append(f"| {a} | {p[0]},{p[1]} | {'cruise 2 m/s' if mv else 'hover'} "
+                   f"| {'yes' if p in aliased[a] else 'no'} | {exact}/{len(runs)} "
+                   f"| {' '.join(','.join(map(str, o)) or 'none' for o in other) or '-'} | {lat_s} "
+                   f"| {runs[0][3]} | {observed} |")
+    return "\n".join(out)
+
+
+def _record_flight(airframe: str, minutes: float, seed: int, pair=None):
+    """IMU samples and commanded speeds of a manoeuvring flight (isolation off); with
+    ``pair``, a 5 s hover in which both motors stop at 3 s instead."""
+    from swarm_sitl.fdi import commanded_speeds
+
+    vehicle = SimulatedHexarotor(airframe, position=(0.0, 0.0, 5.0) if pair else (0.0, 0.0, 0.0))
+    dt = vehicle.physics_dt
+    imu = Imu(vehicle.airframe, dt, NOISES["vibration"], seed=seed)
+    rng = np.random.default_rng(seed)
+    plan = [(0.0, Reference((0.0, 0.0, 5.0)))] if pair else list(manoeuvre_plan(rng, minutes * 60.0))
+    steps = int(5.0 / dt) if pair else int(minutes * 60.0 / dt)
+    trace, ref, leg = [], Reference((0.0, 0.0, 3.0)), 0
+    for k in range(steps):
+        t = k * dt
+        if pair and k == int(3.0 / dt):
+            for m in pair:
+                vehicle.set_motor_fault(m, 0.0)
+        while leg < len(plan) and plan[leg][0] <= t:
+            target = plan[leg][1]
+            ref = target if target is not None else Reference((*vehicle.state.position[:2], 0.0))
+            leg += 1
+        vehicle.step(ref, dt, True)
+        trace.append((t + dt, imu.sample(t + dt, vehicle.state), commanded_speeds(vehicle)))
+    return vehicle.airframe, dt, trace
+
+
+def _replay_cpu(airframe, dt, trace, repeats: int, window=None) -> float:
+    """Best of ``repeats`` CPU us per ``update`` call over ``trace`` (process time), or
+    over the samples ``trace[window[0]:window[1]]`` only (the detector still sees the whole
+    trace before them; those calls are timed one by one with ``thread_time_ns``)."""
+    best = float("inf")
+    for _ in range(repeats):
+        detector = MotorFaultDetector(airframe, dt)
+        if window is None:
+            c0 = time.process_time()
+            for t, sample, cmd in trace:
+                detector.update(t, sample, cmd)
+            best = min(best, (time.process_time() - c0) / len(trace) * 1e6)
+            continue
+        spent = 0
+        for k, (t, sample, cmd) in enumerate(trace[:window[1]]):
+            if k < window[0]:
+                detector.update(t, sample, cmd)
+                continue
+            c0 = time.thread_time_ns()
+            detector.update(t, sample, cmd)
+            spent += time.thread_time_ns() - c0
+        best = min(best, spent / (window[1] - window[0]) / 1e3)
+    return best
+
+
+def cpu_table(minutes: float) -> str:
+    """Detector CPU per sample (us), replayed in this process (no pool, to keep it quiet)."""
+    out = ["| airframe | trace | samples timed | detector CPU per sample (us, best of 5) |",
+           "|---|---|---|---|"]
+    for a in AIRFRAMES:
+        af, dt, trace = _record_flight(a, minutes, seed=7)
+        out.append(f"| {a} | fault-free manoeuvring, {minutes:g} min | {len(trace)} "
+                   f"| {_replay_cpu(af, dt, trace, 5):.1f} |")
+        af, dt, trace = _record_flight(a, 0.0, seed=7, pair=(1, 3))
+        window = (int(round(3.0 / dt)), int(round(3.3 / dt)))
+        out.append(f"| {a} | motors 1,3 off at hover: the 0.3 s after the fault "
+                   f"| {window[1] - window[0]} | {_replay_cpu(af, dt, trace, 5, window):.1f} |")
+    return "\n".join(out)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--minutes", type=float, default=30.0, help="length of each false-alarm flight")
-    parser.add_argument("--only", choices=("latency", "false-alarms", "pairs"))
+    parser.add_argument("--only", choices=("latency", "false-alarms", "pairs", "simultaneous", "cpu"))
+    parser.add_argument("--cpu-minutes", type=float, default=5.0,
+                        help="length of the fault-free flight the cpu part replays")
     parser.add_argument("--quick", action="store_true", help="2 seeds, 3-minute flights")
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args(argv)
-    if args.seeds < 1 or args.minutes <= 0 or args.workers < 1:
-        parser.error("--seeds, --minutes and --workers must be positive")
+    if args.seeds < 1 or args.minutes <= 0 or args.workers < 1 or args.cpu_minutes <= 0:
+        parser.error("--seeds, --minutes, --cpu-minutes and --workers must be positive")
     if args.quick:
         args.seeds, args.minutes = 2, 3.0
     t0 = time.perf_counter()
@@ -179,6 +300,12 @@ def main(argv=None) -> int:
         if args.only in (None, "pairs"):
             print("## Behaviour after every single and pair loss (second motor 3 s after the first)\n")
             print(pair_table(pool), "\n", flush=True)
+        if args.only in (None, "simultaneous"):
+            print(f"## Two motors off at the same instant ({args.seeds} seeds, 'vibration' IMU)\n")
+            print(simultaneous_table(args.seeds, pool), "\n", flush=True)
+    if args.only in (None, "cpu"):
+        print(f"## Detector CPU per sample (replayed, {args.cpu_minutes:g}-minute flight)\n")
+        print(cpu_table(args.cpu_minutes), "\n", flush=True)
     print(f"wall time {time.perf_counter() - t0:.0f} s", file=sys.stderr)
     return 0
 
