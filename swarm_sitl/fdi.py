@@ -34,8 +34,9 @@ ratio (GLR) isolation test, as in the actuator-FDI literature for multirotors:
    ``r = -(B[:, i] a_i + B[:, j] a_j)``, which no single column explains: at hover the
    best one keeps 4-65 % of ``|z|^2``, except on PPNNPN 1,2 / 3,4 (80 %) and 1,3 / 2,4 /
    2,6 / 3,5 (81 %, and the best column is a healthy motor). Whenever ``|z|^2 >
-   threshold`` (in 30 fault-free minutes: 0-1 samples with the "vibration" IMU, ~1 % of
-   them with doubled vibration or a mismatched model; benchmarks/notes/fdi.md) every pair
+   threshold`` (in 30 fault-free minutes, 180,000 samples: 1 on PNPNPN and 91 on PPNNPN,
+   all near the ground, with the "vibration" IMU; ~1 % with doubled vibration or a
+   mismatched model; benchmarks/notes/fdi.md) every pair
    of undeclared columns is fitted by least squares in the whitened space:
    ``[x_i, x_j] = G_ij^-1 [b_i . z, b_j . z]`` with the precomputed inverse of the 2x2
    Gram matrix ``G_ij``, GLR ``g_ij = z^T P_ij z = x_i (b_i . z) + x_j (b_j . z)``,
