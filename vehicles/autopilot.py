@@ -1002,7 +1002,8 @@ class Autopilot:
         else:
             then = f"cannot hover on {left} motors"
         self._event(Severity.CRITICAL, f"motor {d.motor} failure detected and isolated {after}; {then}")
-        if case == "none":
+        if case == "none" and not (self.terminated or self.descending_on_failure):
+            # (a pair declared at once arrives as two detections: act on the first only)
             failed = ",".join(map(str, self.fdi.failed_motors))
             spin = abs(self.sim.state.body_rates[2])
             if self.in_air and spin >= SPIN_DESCENT_MIN_RADPS:

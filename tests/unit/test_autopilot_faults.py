@@ -190,3 +190,14 @@ def test_neighbours_fault_reports_become_events():
                               FaultReport(sysid=5, time_s=50.0, kind="agent-loss")])
     assert [e.text for e in ap.drain_events()] == ["vehicle 4 reports motor 2 failure (thrust 0%) at 40.08 s",
                                                    "vehicle 5 reports agent loss at 50.00 s"]
+
+
+def test_a_pair_isolated_at_once_terminates_once():
+    """Two adjacent motors at once are isolated as a pair (two detections on one sample):
+    one termination, one EMERGENCY message."""
+    ap = hovering()
+    assert ap.inject_motor_failure(1, 0.0).ok and ap.inject_motor_failure(2, 0.0).ok
+    assert fly(ap, 1.0, until=lambda a: a.terminated)
+    fly(ap, 0.5)
+    events = [e.text for e in ap.drain_events()]
+    assert sum("flight termination" in t for t in events) == 1, events
