@@ -135,7 +135,8 @@ EXPECTED = {"full": ("holds",), "no-yaw": ("holds without yaw",),
 
 
 def part_vehicle(args) -> None:
-    print("## single motors and pairs (full vehicle, hover at 5 m)")
+    gap = args.gap
+    print(f"## single motors and pairs (full vehicle, hover at 5 m; pairs {gap:g} s apart)")
     print("| airframe | failed | isolated | latency (s) | predicted | observed | as predicted | "
           "altitude lost (m) | max drift (m) | back within 0.1 m alt / 0.2 m xy after (s) | "
           "mean yaw rate (rad/s) | touchdown (m/s) |")
@@ -143,7 +144,7 @@ def part_vehicle(args) -> None:
     for airframe in ("hexa-pnpnpn", "hexa-ppnnpn"):
         combos = [(m,) for m in range(1, 7)] + list(itertools.combinations(range(1, 7), 2))
         for combo in combos:
-            r = fault_run(airframe, combo)
+            r = fault_run(airframe, combo, gap_s=gap)
             lat = ", ".join("-" if v is None else f"{v:.2f}" for v in r["latency_s"]) or "-"
             ok = "yes" if r["outcome"] in EXPECTED[r["predicted"]] else "**no**"
             rec = "-" if r["recovered_after_s"] is None else f"{r['recovered_after_s']:.2f}"
@@ -470,6 +471,8 @@ def main(argv=None) -> int:
     parser.add_argument("--only", choices=sorted(PARTS), action="append")
     parser.add_argument("--runs", type=int, default=3, help="loss runs per cause")
     parser.add_argument("--minutes", type=float, default=30.0, help="fault-free flight, simulated minutes")
+    parser.add_argument("--gap", type=float, default=2.0,
+                        help="vehicle: seconds between the two motors of a pair (0: at once)")
     parser.add_argument("--failed-motor", type=int, choices=range(1, 7), default=None,
                         help="false-alarms: fly with this motor failed and isolated (the body "
                              "spins on purpose); counts any further detection")
