@@ -219,3 +219,27 @@ def test_a_vehicle_killed_mid_flight_is_dropped_and_five_reform(procs, unique_sw
           f"{watch.min_active_xy:.2f} m (x-y), {watch.min_to_excluded:.3f} m to UAV3's last position")
     assert max(delays) <= 1.0, delays
     assert_separated(watch)
+
+
+def test_two_adjacent_motors_of_uav4_bring_it_down_upright_and_five_reform(procs, unique_swarm,
+                                                                          tmp_path):
+    """Beyond the thesis: motor 1 of UAV4 at 40 s (it flies on, spinning at 15 rad/s), motor
+    2 at 45 s (no hover left): a spin-stabilised descent where it is, out of the formation."""
+    up, report, watch = fly(procs, unique_swarm, tmp_path, "motor-pair-failure-uav4")
+    assert_converged_to(report, "motor-pair-failure-uav4", [1, 2, 3, 5, 6])
+    assert report["final_positions"]["4"][2] <= 0.05 and watch.active[4] is False
+    samples, events = flight_log(tmp_path, 4)
+    assert any("spin-stabilised descent" in e["event"] for e in events), events
+    assert not any("flight termination" in e["event"] for e in events), events
+    second = next(e["t"] for e in events if e["event"].startswith("motor 2 failure detected"))
+    at_second = min((s for s in samples if s["t"] >= second), key=lambda s: s["t"])
+    descent = [s for s in samples if s["t"] >= second and s["pos"][2] > 0.05]
+    sink = max(-s["vel"][2] for s in descent)
+    landed = samples[-1]["pos"]
+    drift = math.dist(landed[:2], at_second["pos"][:2])
+    tilt = max(math.acos(math.cos(s["att"][0]) * math.cos(s["att"][1])) for s in descent)
+    assert sink < 3.0 and drift < 1.0 and tilt < 0.4, (sink, drift, tilt)
+    assert_separated(watch)
+    print(f"\nmotor pair: UAV4 down at {sink:.2f} m/s, {drift:.2f} m from where motor 2 went, "
+          f"tilt <= {tilt:.2f} rad; converged at {report['convergence_time_s']} s; "
+          f"{watch.min_active_xy:.2f} m (x-y), {watch.min_to_excluded:.2f} m to UAV4")

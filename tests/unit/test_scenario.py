@@ -22,7 +22,7 @@ start = [5.0, 0.0]
 REQUIRED_BUILTINS = {"one-agent", "one-agent-obstacle", "two-agents", "six-agents",
                      "six-agents-obstacle", "six-agents-anonymous",
                      "agent-faulty-before-takeoff", "agent-lost-at-50s", "motor-failure-uav4",
-                     "agent-killed-at-30s"}
+                     "agent-killed-at-30s", "motor-pair-failure-uav4"}
 
 TABLE_4_3 = [(-8, -2), (-7, 9), (-1, 11), (-1, 6), (6, -4), (2, -9)]
 
@@ -58,6 +58,9 @@ def test_thesis_scenarios_match_the_thesis():
         FaultSpec(at_s=50.0, sysid=4, kind="agent-loss"),)
     assert load_scenario("motor-failure-uav4").faults == (
         FaultSpec(at_s=40.0, sysid=4, kind="motor", motor=2, thrust=0.0),)
+    assert load_scenario("motor-pair-failure-uav4").faults == (
+        FaultSpec(at_s=40.0, sysid=4, kind="motor", motor=1, thrust=0.0),
+        FaultSpec(at_s=45.0, sysid=4, kind="motor", motor=2, thrust=0.0))
     killed = load_scenario("agent-killed-at-30s")
     assert killed.faults == (FaultSpec(at_s=30.0, sysid=3, kind="process-kill"),)
     assert [v.start for v in killed.vehicles] == TABLE_4_3
