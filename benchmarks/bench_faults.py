@@ -15,6 +15,8 @@ Parts (``--only``):
   FIN, no RST); "reconfiguration" = the first "K(t): vehicle 3 lost" event in each other
   vehicle's flight log (the moment its planner's K(t) and topology change; the event
   carries the swarm clock's time), in wall seconds after the action.
+- ``descent``: the spin-stabilised descent (two adjacent motors, the second 2 s after the
+  first) from 5, 10, 20 and 40 m: touchdown speed, tilt, drift.
 - ``convergence``: ``swarm-sitl up --speedup 4`` for the Chapter 5 scenarios and a
   SIGKILL of vehicle 3 at 30 s; convergence time of the reconfigured fleet against
   ``formation.kinematic_bound`` from the positions at the moment of the fault.
@@ -462,8 +464,36 @@ def part_convergence(args) -> None:
               f"{r['bound_fixed_s']:.0f} / {r['bound_free_s']:.0f} | {r['min_separation_m']} |", flush=True)
 
 
+def part_descent(args) -> None:
+    """Spin-stabilised descent from several heights: PNPNPN, motor 1 then (2 s later) 2."""
+    print("## spin-stabilised descent (PNPNPN, motor 1 then motor 2 two seconds later)")
+    print("| from (m) | touchdown (m/s) | max tilt (rad) | drift (m) | terminated |")
+    print("|---|---|---|---|---|")
+    for altitude in (5.0, 10.0, 20.0, 40.0):
+        ap = Autopilot(1, load_airframe("hexa-pnpnpn"), None, ManualClock(), seed=1)
+        assert ap.arm().ok and ap.takeoff(altitude).ok
+        assert _fly(ap, 60.0, until=lambda a: a.mode is FlightMode.HOLD)
+        _fly(ap, 2.0)
+        assert ap.inject_motor_failure(1, 0.0).ok
+        _fly(ap, 2.0)
+        assert ap.inject_motor_failure(2, 0.0).ok
+        where = ap.position.copy()
+        sink, tilt = [], []
+
+        def watch(a):
+            if not a.sim.on_ground:
+                roll, pitch, _ = a.sim.state.euler
+                sink.append(-a.sim.state.velocity[2])
+                tilt.append(math.acos(math.cos(roll) * math.cos(pitch)))
+
+        _fly(ap, 120.0, until=lambda a: a.sim.on_ground and not a.armed, each=watch)
+        drift = float(np.hypot(*(ap.position[:2] - where[:2])))
+        print(f"| {altitude:g} | {sink[-1]:.2f} | {max(tilt):.2f} | {drift:.2f} | {ap.terminated} |",
+              flush=True)
+
+
 PARTS = {"vehicle": part_vehicle, "false-alarms": part_false_alarms, "loss": part_loss,
-         "convergence": part_convergence}
+         "convergence": part_convergence, "descent": part_descent}
 
 
 def main(argv=None) -> int:
