@@ -185,7 +185,7 @@ def part_false_alarms(args) -> None:
     spin = f", motor {failed} failed, spinning at {abs(ap.sim.state.body_rates[2]):.1f} rad/s at the end" \
         if failed else ""
     print(f"## false alarms{spin}: {ap.time_s / 60:.0f} simulated minutes, {legs} legs, {landings} landings: "
-          f"{len(ap.isolated_motors)} detections {ap.isolated_motors}; "
+          f"{len(ap.isolated_motors)} detections {ap.isolated_motors}, {ap.probes} yaw probes; "
           f"FDI CPU {ap.fdi.cpu_s / ap.time_s * 1e3:.2f} ms per simulated s "
           f"({ap.fdi.cpu_s / max(ap.fdi.substeps, 1) * 1e6:.0f} us per substep, {ap.fdi.substeps} substeps); "
           f"whole vehicle {cpu / ap.time_s * 1e3:.2f} ms CPU per simulated s ({wall:.0f} s wall)", flush=True)

@@ -264,6 +264,7 @@ class MotorFaultDetector:
         self._streak = 0
         self._detections: list[Detection] = []
         self.last_statistic = 0.0
+        self.last_energy = 0.0
         self.last_residual = (0.0, 0.0, 0.0, 0.0)
         self.pair_evaluations = 0                 # samples on which the pairs were fitted
 
@@ -385,6 +386,7 @@ class MotorFaultDetector:
             elif g > second_g:
                 second_g = g
         self.last_statistic = best_g
+        self.last_energy = z_sq          # |z|^2, what the residual is, explained or not
         self.last_residual = tuple(residual)
 
         if best_g < 0.25 * c.threshold:            # quiet: let the baseline follow slow drift

@@ -88,6 +88,15 @@ HELD_REFERENCE_MPS = 0.5
 #: it comes down spin-stabilised (measured: PNPNPN adjacent pairs at ~15 rad/s touch down
 #: upright at 2.1-2.2 m/s; at ~2-7 rad/s every strategy tried flips within ~0.3 s).
 SPIN_DESCENT_MIN_RADPS = 10.0
+#: An unexplained thrust loss (|z|^2 above the FDI threshold) this long (s) gets a yaw step of
+#: PROBE_YAW_RAD, at most PROBE_MAX times, PROBE_EVERY_S apart (Autopilot docstring).
+PROBE_AFTER_S = 0.2
+PROBE_YAW_RAD = 0.5
+PROBE_MAX = 3
+PROBE_EVERY_S = 2.0
+#: ... and only for a thrust deficit above this share of the weight (a lost rotor takes
+#: thrust away; lift-off shows a thrust *excess* for a moment, which must not probe).
+PROBE_MIN_DEFICIT = 0.1
 #: Takeoff is complete within this distance of the target altitude, m.
 TAKEOFF_ACCEPT_M = 0.1
 #: Goto / RTL return leg is complete within this horizontal distance, m.
@@ -294,6 +303,9 @@ class Autopilot:
         self.terminated = False        # flight termination after a loss of control
         self.descending_on_failure = False   # spin-stabilised descent, no hover left
         self._off_position_since: float | None = None
+        self._unexplained_since: float | None = None
+        self.probes = 0                # yaw steps made to explain a residual (FDI probe)
+        self._last_probe = -math.inf
         self.reconfigured_at_s: float | None = None   # last K(t) change seen (swarm s)
         self._base_gains = self.sim.controller.gains
         base_planner = scenario.planner if scenario is not None else PlannerParams()
@@ -504,6 +516,7 @@ class Autopilot:
             for detection in self.fdi.step(t, self._reference(), dt, self.armed):
                 self._on_detection(detection)
             if self.armed:
+                self._probe_unexplained_residual(t + dt)
                 self._check_loss_of_control()
         if self.armed:
             self._detect_touchdown(t + dt)
@@ -997,8 +1010,9 @@ class Autopilot:
             then = f"flying on {left} motors"
         elif case == "no-yaw":
             spin = self.sim.controller.gains.spin_rate_radps
+            spins = spin > 0 and self.sim.controllability.rank == 4   # rank 3: no yaw torque
             then = "flying on with reduced yaw authority" + (
-                f" (spinning on purpose at {spin:g} rad/s)" if spin > 0 else "")
+                f" (spinning on purpose at {spin:g} rad/s)" if spins else "")
         else:
             then = f"cannot hover on {left} motors"
         self._event(Severity.CRITICAL, f"motor {d.motor} failure detected and isolated {after}; {then}")
@@ -1010,6 +1024,28 @@ class Autopilot:
                 self._spin_stabilised_descent(f"motors {failed} failed", spin)
             else:
                 self._terminate(f"motors {failed} failed")
+
+    def _probe_unexplained_residual(self, now: float) -> None:
+        """A wrench residual no motor set explains, persisting (PNPNPN opposite pairs lost at
+        once: the same pure thrust loss whichever pair it is), gets a yaw step. Yaw torque
+        moves the P and N rotors of each opposite pair apart, so their losses differ and
+        the FDI's pair fit can tell the pairs apart (notes/faults.md)."""
+        detector = self.fdi.detector
+        deficit = -detector.last_residual[0]          # N of thrust the IMU does not see
+        if not (self.in_air and self.sim.yaw_controllable
+                and detector.last_energy > detector.config.threshold
+                and deficit > PROBE_MIN_DEFICIT * self.airframe.weight_n):
+            self._unexplained_since = None
+            return
+        if self._unexplained_since is None:
+            self._unexplained_since = now
+        elif (now - self._unexplained_since >= PROBE_AFTER_S and self.probes < PROBE_MAX
+              and now - self._last_probe >= PROBE_EVERY_S):
+            self.probes += 1
+            self._last_probe = now
+            self._g.yaw = math.remainder(self._g.yaw + PROBE_YAW_RAD, 2.0 * math.pi)
+            self._event(Severity.WARNING, f"unexplained thrust loss: probing with a "
+                                          f"{PROBE_YAW_RAD:g} rad yaw step to isolate the motors")
 
     def _check_loss_of_control(self) -> None:
         if not self.in_air:

@@ -201,3 +201,19 @@ def test_a_pair_isolated_at_once_terminates_once():
     fly(ap, 0.5)
     events = [e.text for e in ap.drain_events()]
     assert sum("flight termination" in t for t in events) == 1, events
+
+
+def test_opposite_motors_lost_at_once_are_found_with_a_yaw_probe():
+    """PNPNPN 1 and 4 at once: the same pure thrust loss as 2,5 or 3,6, so nothing is
+    declared; the persisting residual gets a yaw step, which moves the two apart; the
+    pair is isolated and the vehicle holds its altitude (without the probe it sat 0.6 m low)."""
+    ap = hovering()
+    assert ap.inject_motor_failure(1, 0.0).ok and ap.inject_motor_failure(4, 0.0).ok
+    assert fly(ap, 2.0, until=lambda a: len(a.isolated_motors) == 2)
+    assert sorted(ap.isolated_motors) == [1, 4]
+    events = [e.text for e in ap.drain_events()]
+    assert sum("probing with a 0.5 rad yaw step" in t for t in events) == 1, events
+    fly(ap, 5.0)
+    assert ap.active and not ap.terminated
+    assert ap.position[2] == pytest.approx(5.0, abs=0.1)
+    assert np.hypot(*ap.position[:2]) < 0.3
