@@ -15,6 +15,9 @@ Parts (``--only``):
   FIN, no RST); "reconfiguration" = the first "K(t): vehicle 3 lost" event in each other
   vehicle's flight log (the moment its planner's K(t) and topology change; the event
   carries the swarm clock's time), in wall seconds after the action.
+- ``spin``: the spin a 3-to-1 pair settles at, with and without the body's yaw drag, and
+  the position held; and the worst lag behind goto legs on five motors at spin rates 0,
+  15, 20 rad/s.
 - ``descent``: the spin-stabilised descent (two adjacent motors, the second 2 s after the
   first) from 5, 10, 20 and 40 m: touchdown speed, tilt, drift.
 - ``convergence``: ``swarm-sitl up --speedup 4`` for the Chapter 5 scenarios and a
@@ -51,26 +54,17 @@ from swarm_sitl.allocation import controllability  # noqa: E402
 from swarm_sitl.clock import ManualClock  # noqa: E402
 from swarm_sitl.vehicle_api import FlightMode  # noqa: E402
 from vehicles.autopilot import Autopilot  # noqa: E402
+from vehicles.recorder import read_flight_log  # noqa: E402
 
 DT = 0.01
 
 
 # ------------------------------------------------------------------ in-process vehicle
-def _fly(ap, seconds, until=None, each=None):
-    for _ in range(int(round(seconds / DT))):
-        ap.tick(ap.time_s, DT)
-        if each is not None:
-            each(ap)
-        if until is not None and until(ap):
-            return True
-    return until is None
-
-
-def _hovering(airframe: str, seed: int) -> Autopilot:
+def _hovering(airframe: str, seed: int, altitude: float = 5.0) -> Autopilot:
     ap = Autopilot(1, load_airframe(airframe), None, ManualClock(), seed=seed)
-    assert ap.arm().ok and ap.takeoff(5.0).ok
-    assert _fly(ap, 20.0, until=lambda a: a.mode is FlightMode.HOLD)
-    _fly(ap, 2.0)
+    assert ap.arm().ok and ap.takeoff(altitude).ok
+    assert ap.run_for(60.0, until=lambda a: a.mode is FlightMode.HOLD)
+    ap.run_for(2.0)
     ap.drain_events()
     return ap
 
@@ -91,10 +85,10 @@ def fault_run(airframe: str, motors, seed: int = 1, gap_s: float = 2.0, judge_s:
     t_fault = ap.time_s
     for k, m in enumerate(motors):
         if k:
-            _fly(ap, gap_s, each=sample)
+            ap.run_for(gap_s, each=sample)
         assert ap.inject_motor_failure(m, 0.0).ok
     t_last = ap.time_s
-    _fly(ap, after_s, each=sample)
+    ap.run_for(after_s, each=sample)
     t = np.array([s[0] for s in track])
     pos = np.array([s[1] for s in track])
     yaw = np.array([s[2][2] for s in track])
@@ -167,19 +161,19 @@ def part_false_alarms(args) -> None:
     while ap.time_s < sim_s:
         if not ap.armed:
             assert ap.arm().ok and ap.takeoff(float(rng.uniform(1.0, 10.0))).ok
-            _fly(ap, 20.0, until=lambda a: a.mode is FlightMode.HOLD)
+            ap.run_for(20.0, until=lambda a: a.mode is FlightMode.HOLD)
             if failed:
                 assert ap.inject_motor_failure(failed, 0.0).ok
-                _fly(ap, 2.0)
+                ap.run_for(2.0)
                 assert ap.isolated_motors == (failed,) and ap.active, ap.isolated_motors
         if not failed and rng.random() < 0.15:
             ap.land()
-            _fly(ap, 30.0, until=lambda a: not a.armed)
+            ap.run_for(30.0, until=lambda a: not a.armed)
             landings += 1
             continue
         target = (float(rng.uniform(-20, 20)), float(rng.uniform(-20, 20)), float(rng.uniform(1, 10)))
         ap.goto(target, yaw_rad=float(rng.uniform(-3, 3)))
-        _fly(ap, float(rng.uniform(4.0, 10.0)))
+        ap.run_for(float(rng.uniform(4.0, 10.0)))
         legs += 1
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     spin = f", motor {failed} failed, spinning at {abs(ap.sim.state.body_rates[2]):.1f} rad/s at the end" \
@@ -295,21 +289,6 @@ def _stop(children) -> None:
         p.wait(5)
 
 
-def _events(log_dir: Path, sysid: int) -> list[dict]:
-    path = log_dir / f"vehicle-{sysid}.jsonl"
-    if not path.exists():
-        return []
-    out = []
-    for line in path.read_text().splitlines():
-        try:
-            o = json.loads(line)
-        except ValueError:
-            continue
-        if "event" in o and "t" in o:
-            out.append(o)
-    return out
-
-
 def _stamp(event: dict) -> float:
     """The swarm-clock time in a K(t) event ("... (at 20.043 s)"), else its tick time."""
     text = event["event"]
@@ -360,7 +339,7 @@ def loss_run(kind: str, act_at_s: float = 20.0, victim: int = 3) -> dict:
     for sysid in range(1, 7):
         if sysid == victim:
             continue
-        seen = [_stamp(e) for e in _events(log_dir, sysid)
+        seen = [_stamp(e) for e in read_flight_log(log_dir, sysid)[1]
                 if e["event"].startswith(f"K(t): vehicle {victim} lost") and e["t"] >= act_swarm - 1.0]
         delays[sysid] = None if not seen else seen[0] - act_swarm
     return {"kind": kind, "delays_s": delays}
@@ -381,19 +360,6 @@ def part_loss(args) -> None:
 
 
 # ------------------------------------------------------------------ convergence
-def _samples(log_dir: Path, sysid: int) -> list[dict]:
-    path = log_dir / f"vehicle-{sysid}.jsonl"
-    out = []
-    for line in path.read_text().splitlines():
-        try:
-            o = json.loads(line)
-        except ValueError:
-            continue
-        if "pos" in o:
-            out.append(o)
-    return out
-
-
 def convergence_run(scenario: str, kill_at: float | None = None) -> dict:
     from swarm_sitl import formation
     from swarm_sitl.scenario import load_scenario
@@ -441,7 +407,7 @@ def convergence_run(scenario: str, kill_at: float | None = None) -> dict:
         if fault_at == 0.0 or not active[v.sysid - 1]:
             xy = v.start if fault_at == 0.0 else (0.0, 0.0)
         else:
-            s = min(_samples(log_dir, v.sysid), key=lambda o: abs(o["t"] - fault_at))
+            s = min(read_flight_log(log_dir, v.sysid)[0], key=lambda o: abs(o["t"] - fault_at))
             xy = s["pos"][:2]
         starts.append(xy)
     bound = formation.kinematic_bound(np.array(starts, dtype=float), geometry,
@@ -470,12 +436,9 @@ def part_descent(args) -> None:
     print("| from (m) | touchdown (m/s) | max tilt (rad) | drift (m) | terminated |")
     print("|---|---|---|---|---|")
     for altitude in (5.0, 10.0, 20.0, 40.0):
-        ap = Autopilot(1, load_airframe("hexa-pnpnpn"), None, ManualClock(), seed=1)
-        assert ap.arm().ok and ap.takeoff(altitude).ok
-        assert _fly(ap, 60.0, until=lambda a: a.mode is FlightMode.HOLD)
-        _fly(ap, 2.0)
+        ap = _hovering("hexa-pnpnpn", 1, altitude)
         assert ap.inject_motor_failure(1, 0.0).ok
-        _fly(ap, 2.0)
+        ap.run_for(2.0)
         assert ap.inject_motor_failure(2, 0.0).ok
         where = ap.position.copy()
         sink, tilt = [], []
@@ -486,13 +449,66 @@ def part_descent(args) -> None:
                 sink.append(-a.sim.state.velocity[2])
                 tilt.append(math.acos(math.cos(roll) * math.cos(pitch)))
 
-        _fly(ap, 120.0, until=lambda a: a.sim.on_ground and not a.armed, each=watch)
+        ap.run_for(120.0, until=lambda a: a.sim.on_ground and not a.armed, each=watch)
         drift = float(np.hypot(*(ap.position[:2] - where[:2])))
         print(f"| {altitude:g} | {sink[-1]:.2f} | {max(tilt):.2f} | {drift:.2f} | {ap.terminated} |",
               flush=True)
 
 
-PARTS = {"vehicle": part_vehicle, "false-alarms": part_false_alarms, "loss": part_loss,
+def _hover_on(airframe, failed: tuple[int, ...], seconds: float) -> tuple[float, float]:
+    """A bare SimulatedHexarotor hovering at 5 m with ``failed`` off and isolated at once:
+    (spin at the end, rad/s; largest 3-D deviation over the last 10 s, m)."""
+    from swarm_sitl.control import Reference
+    from swarm_sitl.hexarotor import SimulatedHexarotor
+
+    h = SimulatedHexarotor(airframe, position=(0.0, 0.0, 5.0))
+    ref = Reference((0.0, 0.0, 5.0))
+    h.step(ref, 0.0, True)
+    weights = [0.0 if m in failed else 1.0 for m in range(1, 7)]
+    for m in failed:
+        h.set_motor_fault(m, 0.0)
+    h.set_allocation_weights(weights)
+    worst = 0.0
+    for k in range(int(round(seconds / DT))):
+        h.step(ref, DT, True)
+        if k * DT >= seconds - 10.0:
+            worst = max(worst, math.dist(h.state.position, ref.position))
+    return h.state.body_rates[2], worst
+
+
+def part_spin(args) -> None:
+    """What sets the spin of a yaw-less vehicle, and how much a spinning one lags a goto."""
+    import dataclasses
+    print("## 3-to-1 pairs at hover, pair isolated at once (bare vehicle, 120 s)")
+    print("| airframe | failed | yaw drag (N m s^2) | spin after 120 s (rad/s) | max deviation, last 10 s (m) |")
+    print("|---|---|---|---|---|")
+    for name, pair in (("hexa-pnpnpn", (1, 3)), ("hexa-ppnnpn", (1, 5))):
+        airframe = load_airframe(name)
+        for drag in (airframe.yaw_drag_nms2, 0.0):
+            spin, worst = _hover_on(dataclasses.replace(airframe, yaw_drag_nms2=drag), pair, 120.0)
+            print(f"| {name} | {','.join(map(str, pair))} | {drag:g} | {abs(spin):.1f} | {worst:.3f} |",
+                  flush=True)
+    print("\n## goto legs flown on five motors (PNPNPN, motor 1 off), 30 legs: worst lag (m)")
+    print("| spin on purpose (rad/s) | spin at the end (rad/s) | worst horizontal lag behind the reference (m) |")
+    print("|---|---|---|")
+    for spin_rate in (0.0, 15.0, 20.0):
+        rng = np.random.default_rng(7)
+        ap = _hovering("hexa-pnpnpn", 3)
+        gains = ap.sim.controller.gains
+        ap.sim.controller.gains = dataclasses.replace(gains, spin_rate_radps=spin_rate)
+        assert ap.inject_motor_failure(1, 0.0).ok
+        ap.run_for(2.0)
+        lag = [0.0]
+        for _ in range(30):
+            target = (float(rng.uniform(-20, 20)), float(rng.uniform(-20, 20)), float(rng.uniform(1, 10)))
+            ap.goto(target, yaw_rad=float(rng.uniform(-3, 3)))
+            ap.run_for(float(rng.uniform(4.0, 10.0)), each=lambda a: lag.append(
+                float(np.hypot(*(a.position[:2] - a._g.position[:2])))))
+        assert not ap.terminated
+        print(f"| {spin_rate:g} | {abs(ap.sim.state.body_rates[2]):.1f} | {max(lag):.2f} |", flush=True)
+
+
+PARTS = {"spin": part_spin, "vehicle": part_vehicle, "false-alarms": part_false_alarms, "loss": part_loss,
          "convergence": part_convergence, "descent": part_descent}
 
 

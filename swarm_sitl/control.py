@@ -49,7 +49,8 @@ law (the thrust direction, not Euler angles; in the spirit of Mueller and D'Andr
 
 Without the gyroscopic compensation the vehicle drifts away (measured: 1-3 m and growing
 at 46 rad/s). With all of it, at hover on the 3-to-1 pairs it holds within 0.01 m and
-stays stable up to ~200 rad/s of spin (measured with the yaw drag set to 0), and follows
+holds within 0.09 m at 129-219 rad/s of spin (yaw drag set to 0: ``benchmarks/bench_faults.py
+--only spin``), and follows
 reference ramps of 1 m/s within 0.75 m. At small spin the extra terms vanish and the law
 is the nested saturation above. Single/pair table: ``benchmarks/notes/faults.md``.
 
@@ -59,7 +60,8 @@ PNPNPN after one motor), so the yaw loop spins the body on purpose at ``spin_rat
 damping the drift. Position is held as well as before (0.07 m). What it buys: should a
 second motor next to the first fail, the spinning body is stiff enough, and turns the
 unbalanced torque fast enough, that it comes down upright (tilt <= 0.25 rad) and about
-straight (drift <= 0.5 m) at ~2.3 m/s instead of flipping and falling at ~9.4 m/s. 15 rad/s
+straight (drift <= 0.6 m) at 2.1-2.2 m/s from 5 m instead of flipping and falling at
+~9.4 m/s (``benchmarks/bench_faults.py --only vehicle`` and ``--only descent``). 15 rad/s
 is a compromise: the tilt bound shrinks as 1/|r| (4.6/15 = 0.31 rad), so faster spin
 trails a moving reference more (goto legs: up to 7.0 m at 15 rad/s, 9.7 m at 20).
 ``spin_rate_radps = 0`` restores pure damping. Where the rotors left force a faster spin
@@ -124,6 +126,12 @@ class Gains:
 
 #: No-yaw flight picks the way it spins once its heading drifts faster than this, rad/s.
 SPIN_SIGN_AFTER_RADPS = 0.5
+
+
+def _clamp_norm(x: float, y: float, bound: float) -> tuple[float, float]:
+    """(x, y) scaled down to length ``bound`` if longer (a saturation of a 2-vector)."""
+    norm = math.hypot(x, y)
+    return (x * bound / norm, y * bound / norm) if norm > bound else (x, y)
 
 
 def _sat(value: float, bound: float) -> float:
@@ -218,9 +226,7 @@ class Controller:
         bound = g.sigma_tilt          # tilt bound, shrinking with the spin (docstring)
         if abs(r) > 0.0:
             bound = min(bound, g.spin_tilt_radps / abs(r))
-        norm = math.hypot(ux, uy)
-        if norm > bound:
-            ux, uy = ux * bound / norm, uy * bound / norm
+        ux, uy = _clamp_norm(ux, uy, bound)
         # desired thrust direction (world), then in the body frame: R^T n, R = Rz Ry Rx
         nx, ny = math.tan(ux), math.tan(uy)
         inv = 1.0 / math.sqrt(nx * nx + ny * ny + 1.0)
@@ -238,9 +244,7 @@ class Controller:
         gyro = abs(jz - jx) * abs(r)
         if gyro > 0.0:
             bound = min(bound, jx * g.max_gyro_accel / gyro)
-        norm = math.hypot(p_ref, q_ref)
-        if norm > bound:
-            p_ref, q_ref = p_ref * bound / norm, q_ref * bound / norm
+        p_ref, q_ref = _clamp_norm(p_ref, q_ref, bound)
         # reference part: world-fixed, turns at -r in the body, led through the motor lag
         tx_ref = jx * (g.k_rate * p_ref + r * q_ref)
         ty_ref = jy * (g.k_rate * q_ref - r * p_ref)

@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from swarm_sitl.argtypes import positive_number
+from swarm_sitl.argtypes import format_host_port, host_port_or_none, number, port, positive_number
 from swarm_sitl.bus import SwarmObserver
 from swarm_sitl.bus.config import BusConfigError, check_swarm_name
 from swarm_sitl.clock import ScaledClock
@@ -61,33 +61,10 @@ HOLD_S = 3.0                # swarm seconds convergence must hold
 # ---------------------------------------------------------------- command line
 
 def _delay(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
+    value = number(text)
     if not 0.0 <= value <= 600.0:
         raise argparse.ArgumentTypeError(f"must be 0..600 seconds, got {text!r}")
     return value
-
-
-def _port(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a port number, got {text!r}") from None
-    if not 1 <= value <= 65535:
-        raise argparse.ArgumentTypeError(f"port must be 1..65535, got {value}")
-    return value
-
-
-def _gcs(text: str) -> str:
-    if text == "none":
-        return text
-    host, sep, port = text.rpartition(":")
-    if not sep or not host:
-        raise argparse.ArgumentTypeError(f"expected HOST:PORT or 'none', got {text!r}")
-    _port(port)
-    return text
 
 
 def _swarm(text: str) -> str:
@@ -121,13 +98,13 @@ def add_up_arguments(parser: argparse.ArgumentParser) -> None:
                         help="JSON lines on stdout instead of a table")
     parser.add_argument("--swarm", type=_swarm, default="default",
                         help="swarm name, the Zenoh key namespace (default 'default')")
-    parser.add_argument("--router-port", type=_port, default=7447,
+    parser.add_argument("--router-port", type=port, default=7447,
                         help="TCP port of the Zenoh router on 127.0.0.1 (default 7447)")
     parser.add_argument("--mavlink-bind", default="127.0.0.1",
                         help="address the vehicles' MAVLink UDP servers bind (default 127.0.0.1)")
-    parser.add_argument("--mavlink-base", type=_port, default=14540,
+    parser.add_argument("--mavlink-base", type=port, default=14540,
                         help="vehicle I serves MAVLink on BASE + I (default 14540)")
-    parser.add_argument("--gcs", type=_gcs, default="127.0.0.1:14550",
+    parser.add_argument("--gcs", type=host_port_or_none, default="127.0.0.1:14550",
                         help="ground-station address every vehicle streams to, or 'none'")
     parser.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4",
                         help="custom_mode encoding (default px4)")
@@ -605,7 +582,7 @@ class UpRun:
         argv = [sys.executable, "-m", "vehicles.process", "--sysid", str(sysid),
                 "--scenario", scenario_arg, "--swarm", a.swarm, "--router", self.router_endpoint,
                 "--mavlink-bind", a.mavlink_bind, "--mavlink-base", str(a.mavlink_base),
-                "--gcs", a.gcs, "--speedup", repr(a.speedup), "--epoch", repr(epoch),
+                "--gcs", format_host_port(a.gcs), "--speedup", repr(a.speedup), "--epoch", repr(epoch),
                 "--autopilot", a.autopilot]
         if a.manual:
             argv.append("--manual")

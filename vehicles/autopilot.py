@@ -89,7 +89,7 @@ HELD_REFERENCE_MPS = 0.5
 #: upright at 2.1-2.2 m/s; at ~2-7 rad/s every strategy tried flips within ~0.3 s).
 SPIN_DESCENT_MIN_RADPS = 10.0
 #: An unexplained thrust loss (|z|^2 above the FDI threshold) this long (s) gets a yaw step of
-#: PROBE_YAW_RAD, at most PROBE_MAX times, PROBE_EVERY_S apart (Autopilot docstring).
+#: PROBE_YAW_RAD, at most PROBE_MAX times, PROBE_EVERY_S apart (_probe_unexplained_residual).
 PROBE_AFTER_S = 0.2
 PROBE_YAW_RAD = 0.5
 PROBE_MAX = 3
@@ -497,6 +497,18 @@ class Autopilot:
             listener(event)
 
     # ----------------------------------------------------------------- the step
+    def run_for(self, seconds: float, dt: float = 0.01, until=None, each=None) -> bool:
+        """In-process use (tests, benchmarks): tick ``seconds`` of simulated time from
+        ``time_s``, calling ``each(self)`` after every tick; stop early once ``until(self)``
+        holds. Returns True if it did (or, without ``until``, always)."""
+        for _ in range(int(round(seconds / dt))):
+            self.tick(self.time_s, dt)
+            if each is not None:
+                each(self)
+            if until is not None and until(self):
+                return True
+        return until is None
+
     def tick(self, t: float, dt: float) -> None:
         """Advance from swarm time ``t`` by ``dt`` seconds."""
         if not dt > 0:
@@ -1074,8 +1086,7 @@ class Autopilot:
         self.active = False
         self._event(Severity.EMERGENCY, f"{reason}: cannot hover; spin-stabilised descent "
                                         f"where it is ({spin:.0f} rad/s); leaving formation")
-        x, y, z = self.position
-        self._g.position = np.array([x, y, z])
+        self._g.position = np.array(self.position, dtype=float)   # land here, not at the reference
         self._enter_land(reason)
 
     def _terminate(self, reason: str) -> None:

@@ -35,7 +35,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 
-from swarm_sitl.argtypes import number, positive_number
+from swarm_sitl.argtypes import host_port_or_none, number, positive_number
 from swarm_sitl.clock import ScaledClock
 from swarm_sitl.lifeline import stop_with_launcher
 
@@ -75,15 +75,6 @@ def _floats(text: str, count: int, what: str) -> tuple[float, ...]:
     return values
 
 
-def _host_port(text: str) -> tuple[str, int] | None:
-    if text.lower() == "none":
-        return None
-    host, sep, port = text.rpartition(":")
-    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise argparse.ArgumentTypeError(f"expected HOST:PORT or none, got {text!r}")
-    return host, int(port)
-
-
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="swarm-vehicle", description="One simulated hexarotor: physics, "
                 "autopilot, onboard formation planner, MAVLink 2 endpoint, Zenoh neighbour bus.")
@@ -95,7 +86,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="Zenoh router locator, or 'none' to fly without a bus")
     p.add_argument("--mavlink-bind", default="127.0.0.1", help="address of the MAVLink UDP server")
     p.add_argument("--mavlink-base", type=int, default=14540, help="UDP port = base + sysid")
-    p.add_argument("--gcs", type=_host_port, default=("127.0.0.1", 14550),
+    p.add_argument("--gcs", type=host_port_or_none, default=("127.0.0.1", 14550),
                    help="HOST:PORT the vehicle streams to, or 'none'")
     p.add_argument("--speedup", type=positive_number, default=1.0, help="swarm seconds per wall second")
     p.add_argument("--epoch", type=number, default=None,

@@ -15,6 +15,30 @@ from typing import IO
 from swarm_sitl.vehicle_api import Event, VehicleSnapshot
 
 
+def log_path(log_dir: str | Path, sysid: int) -> Path:
+    return Path(log_dir) / f"vehicle-{sysid}.jsonl"
+
+
+def read_flight_log(log_dir: str | Path, sysid: int) -> tuple[list[dict], list[dict]]:
+    """(samples, events) of vehicle ``sysid``'s log in ``log_dir``, in file order. A missing
+    file gives two empty lists; a line that is not JSON (a writer SIGKILLed mid-line) is
+    skipped."""
+    path = log_path(log_dir, sysid)
+    if not path.exists():
+        return [], []
+    samples, events = [], []
+    for line in path.read_text().splitlines():
+        try:
+            record = json.loads(line)
+        except ValueError:
+            continue
+        if "pos" in record:
+            samples.append(record)
+        elif "event" in record and "t" in record:
+            events.append(record)
+    return samples, events
+
+
 def _r(values, digits: int = 4) -> list[float]:
     return [round(float(v), digits) for v in values]
 
@@ -25,7 +49,7 @@ class FlightRecorder:
     def __init__(self, log_dir: str | Path, sysid: int, period_s: float = 0.1, **header) -> None:
         if not period_s > 0:
             raise ValueError(f"period_s must be > 0, got {period_s!r}")
-        self.path = Path(log_dir) / f"vehicle-{sysid}.jsonl"
+        self.path = log_path(log_dir, sysid)
         self.period_s = float(period_s)
         self._header = {"event": "start", "sysid": sysid, **header}
         self._next_s = float("-inf")

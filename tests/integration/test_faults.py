@@ -22,7 +22,6 @@ Speed-up 4 and a start delay so every vehicle is up before swarm time 0.
 """
 from __future__ import annotations
 
-import json
 import math
 import sys
 import time
@@ -31,6 +30,7 @@ from pathlib import Path
 import pytest
 
 from swarm_sitl.scenario import load_scenario
+from vehicles.recorder import log_path, read_flight_log
 
 from .conftest import free_port_block, free_tcp_port
 
@@ -122,10 +122,9 @@ def fly(procs, swarm: str, tmp_path: Path, scenario: str) -> tuple[dict, dict, W
 
 
 def flight_log(tmp_path: Path, sysid: int) -> tuple[list[dict], list[dict]]:
-    """(samples, events) of ``vehicle-<sysid>.jsonl``."""
-    lines = [json.loads(line) for line in (tmp_path / f"vehicle-{sysid}.jsonl").read_text().splitlines()
-             if line.strip()]
-    return [o for o in lines if "pos" in o], [o for o in lines if "event" in o and "t" in o]
+    """(samples, events) of ``vehicle-<sysid>.jsonl``; it must exist."""
+    assert log_path(tmp_path, sysid).exists(), f"no flight log for vehicle {sysid}"
+    return read_flight_log(tmp_path, sysid)
 
 
 def assert_converged_to(report: dict, scenario: str, members: list[int]) -> None:

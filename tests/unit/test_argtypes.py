@@ -3,7 +3,7 @@ import argparse
 
 import pytest
 
-from swarm_sitl.argtypes import number, positive_number
+from swarm_sitl.argtypes import format_host_port, host_port_or_none, number, port, positive_number
 
 
 def test_numbers_parse_and_bad_ones_name_the_problem():
@@ -14,3 +14,17 @@ def test_numbers_parse_and_bad_ones_name_the_problem():
     for bad in ("0", "-1", "inf"):
         with pytest.raises(argparse.ArgumentTypeError, match="number"):
             positive_number(bad)
+
+
+def test_ports_and_host_port_or_none():
+    assert port("14550") == 14550
+    for bad in ("0", "65536", "x"):
+        with pytest.raises(argparse.ArgumentTypeError):
+            port(bad)
+    assert host_port_or_none("127.0.0.1:14550") == ("127.0.0.1", 14550)
+    assert host_port_or_none("None") is None
+    for bad in ("14550", ":14550", "host:", "host:99999"):
+        with pytest.raises(argparse.ArgumentTypeError):
+            host_port_or_none(bad)
+    assert format_host_port(("10.0.0.2", 14550)) == "10.0.0.2:14550"
+    assert format_host_port(None) == "none"

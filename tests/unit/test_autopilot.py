@@ -27,13 +27,7 @@ def make(airframe, scenario=None, **kwargs) -> Autopilot:
 
 def fly(ap: Autopilot, seconds: float, until=None, each=None) -> bool:
     """Tick for ``seconds`` of simulated time, or until ``until(ap)`` holds (returns True)."""
-    for _ in range(int(round(seconds / DT))):
-        ap.tick(ap.time_s, DT)
-        if each is not None:
-            each(ap)
-        if until is not None and until(ap):
-            return True
-    return until is None
+    return ap.run_for(seconds, DT, until=until, each=each)
 
 
 def airborne(ap: Autopilot, altitude: float = 5.0) -> Autopilot:
