@@ -22,7 +22,7 @@ Model:
 - body rotational drag about z (not in the thesis): ``-c_q r |r|`` with the airframe's
   ``yaw_drag_nms2`` (pressure drag of arms and motors spinning edgewise). Nil in normal
   flight; with the rotor term alone a hexarotor left with three rotors of one spin and one
-  of the other would settle at ~120 rad/s (arm tips at 32 m/s), where this term dominates:
+  of the other spins past 120 rad/s (arm tips above 32 m/s), where this term dominates:
   with it the spin settles at ~46 rad/s.
 - motors: first-order lag ``dw/dt = (w_cmd - w) / T`` with ``w_cmd`` saturated to
   ``[0, w_max]``, integrated exactly over the step (outside RK4); the rigid body takes the
