@@ -53,6 +53,9 @@ Top level (all optional)
     ``thrust``       number 0.0..1.0, remaining thrust factor of that motor; default 0.0;
                      only for "motor".
     Faults are kept sorted by ``at_s`` (stable for equal times).
+    Network faults (kinds "partition", "link", "radio-off") and the ``[network]`` and
+    ``[sensors]`` tables: :mod:`.network_keys`; they land in ``Scenario.network`` and
+    ``Scenario.sensors``, the vehicle faults above in ``Scenario.faults``.
 
 Sizes, and the memory bound on population x vehicles x obstacles: :mod:`.bounds`.
 
@@ -72,14 +75,16 @@ import numpy as np
 
 from swarm_sitl.planning.config import PlannerParams, field_names as planner_field_names
 from swarm_sitl.scenario import bounds as B
+from swarm_sitl.scenario import network_keys
 from swarm_sitl.scenario.bounds import (is_number as _is_number, matrix as _matrix, number as _number,
                                         point as _point, table_of as _table, unknown_keys as _unknown_keys)
 from swarm_sitl.scenario.model import (
     ASSIGNMENTS, DEFAULT_ALTITUDE_M, DEFAULT_DURATION_S, FAULT_KINDS, MOTOR_COUNT, SHAPES,
     FaultSpec, FormationSpec, Scenario, ScenarioError, VehicleSpec)
+from swarm_sitl.sim.radio import LINK_KINDS, LinkParams
 
 _TOP_KEYS = ("name", "description", "duration_s", "formation", "planner", "vehicles",
-             "obstacles", "faults")
+             "obstacles", "faults", "network", "sensors")
 _FORMATION_KEYS = ("rendezvous", "shape", "radius", "distances", "altitude", "assignment")
 _VEHICLE_KEYS = ("start",)
 _OBSTACLE_KEYS = ("position",)
@@ -155,7 +160,9 @@ def scenario_from_dict(data: dict, *, source: str = "<dict>", default_name: str 
     vehicles = _vehicles(data.get("vehicles"), errs)
     formation = _formation(_table(data, "formation", errs, required=True), len(vehicles), errs)
     obstacles = _obstacles(data.get("obstacles", []), errs)
-    faults = _faults(data.get("faults", []), len(vehicles), duration_s, errs)
+    link = network_keys.network(_table(data, "network", errs, required=False), errs)
+    sensors = network_keys.sensors(_table(data, "sensors", errs, required=False), errs)
+    faults, link_faults = _faults(data.get("faults", []), len(vehicles), duration_s, link, errs)
 
     if not errs:
         B.check_planner_memory(planner, len(vehicles), len(obstacles), errs)
@@ -164,6 +171,7 @@ def scenario_from_dict(data: dict, *, source: str = "<dict>", default_name: str 
         raise ScenarioError(source, errs)
     return Scenario(name=name, formation=formation, planner=planner, vehicles=vehicles,
                     obstacles=obstacles, faults=faults, duration_s=float(duration_s),
+                    network=network_keys.network_spec(link, link_faults), sensors=sensors,
                     description=description, source=source)
 
 
@@ -284,28 +292,34 @@ def _points_of_tables(value, section: str, point_key: str, known, errs: list[str
     return points
 
 
-def _faults(value, n: int, duration_s: float, errs: list[str]) -> tuple[FaultSpec, ...]:
+def _faults(value, n: int, duration_s: float, link: LinkParams, errs: list[str]):
+    """(vehicle faults, network faults), each sorted by at_s."""
     if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
         errs.append("faults: expected [[faults]] tables")
-        return ()
+        return (), ()
     if len(value) > B.MAX_FAULTS:
         errs.append(f"faults: at most {B.MAX_FAULTS}, got {len(value)}")
-        return ()
-    out = []
+        return (), ()
+    out, network_out = [], []
     for i, table in enumerate(value, start=1):
         key = f"faults[{i}]"
         before = len(errs)
-        _unknown_keys(table, _FAULT_KEYS, key + ".", errs)
-        for required in ("at_s", "sysid", "kind"):
+        kind = table.get("kind", "motor")
+        for required in ("at_s", "kind") + (() if kind in LINK_KINDS else ("sysid",)):
             if required not in table:
                 errs.append(f"{key}.{required}: required")
         at_s = _number(table.get("at_s", 0.0), f"{key}.at_s", errs, *B.DURATION_RANGE_S, unit=" s")
         if _is_number(at_s) and _is_number(duration_s) and at_s > duration_s:
             errs.append(f"{key}.at_s: {at_s:g} s is after the end of the run (duration_s = {duration_s:g})")
+        if kind in LINK_KINDS:
+            fault = network_keys.network_fault(table, key, kind, at_s, n, duration_s, link, errs)
+            if fault is not None and len(errs) == before:
+                network_out.append(fault)
+            continue
+        _unknown_keys(table, _FAULT_KEYS, key + ".", errs)
         sysid = table.get("sysid", 1)
         if not (isinstance(sysid, int) and not isinstance(sysid, bool) and 1 <= sysid <= max(n, 1)):
             errs.append(f"{key}.sysid: expected an integer 1..{n} (a vehicle of this scenario), got {B._short(sysid)}")
-        kind = table.get("kind", "motor")
         motor = thrust = None
         if kind not in FAULT_KINDS:
             errs.append(f"{key}.kind: must be one of {', '.join(map(repr, FAULT_KINDS))}, got {B._short(kind)}")
@@ -323,7 +337,7 @@ def _faults(value, n: int, duration_s: float, errs: list[str]) -> tuple[FaultSpe
         if len(errs) == before:
             out.append(FaultSpec(at_s=float(at_s), sysid=sysid, kind=kind, motor=motor,
                                  thrust=None if thrust is None else float(thrust)))
-    return tuple(sorted(out, key=lambda f: f.at_s))
+    return tuple(sorted(out, key=lambda f: f.at_s)), tuple(network_out)
 
 
 def _check_geometry(formation: FormationSpec, planner: PlannerParams,
