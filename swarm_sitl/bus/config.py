@@ -7,6 +7,13 @@ the router's back). Every session has a short lease (``transport.link.tx.lease``
 keep_alive 4), so a killed process is seen lost in milliseconds (its TCP link closes) and a
 frozen process or a cut link in about one lease.
 
+Shared memory is off everywhere (``transport.shared_memory.enabled`` false): Zenoh 1.x's
+same-host shared-memory transport maps every publishing peer's pool (16 MB segments under
+/dev/shm) into each receiver, so under a flood a vehicle's RSS rose by ~40 MB, and what a
+receiver reads from a pool is written by another local process outside the router's
+access control. Our payloads are under 5 KB, where shared memory saves nothing; every
+sample now crosses the (authenticated) link.
+
 Authentication and access control (:mod:`swarm_sitl.bus.credentials`): a client session
 presents ``auth`` (Zenoh user/password); a router session given ``users_file`` (its
 user/password dictionary) and ``access_control`` (the ACL) admits only those users and
@@ -69,6 +76,7 @@ def session_config(mode: str, *, listen: tuple[str, ...] = (), connect: tuple[st
     config.insert_json5("mode", json.dumps(mode))
     config.insert_json5("scouting/multicast/enabled", "false")
     config.insert_json5("scouting/gossip/enabled", "false")
+    config.insert_json5("transport/shared_memory/enabled", "false")
     config.insert_json5("transport/link/tx/lease", str(int(lease_ms)))
     config.insert_json5("transport/link/tx/keep_alive", str(int(keep_alive)))
     config.insert_json5("listen/endpoints", json.dumps([check_endpoint(e) for e in listen]))
