@@ -23,22 +23,33 @@ def default_bus_rate(n_vehicles: int) -> float:
 
 async def bus_loop(bus, autopilot, clock: Clock, rate_hz: float = BUS_RATE_HZ) -> None:
     """Publish our state and read the neighbours' (and publish our fault reports)."""
-    from swarm_sitl.bus import FaultReport, NeighbourState, PayloadError
     period = min(max(1.0 / rate_hz, BUS_MIN_WALL_PERIOD_S * clock.speedup), BUS_MAX_PERIOD_S)
     next_t = clock.now()
     while True:
-        try:                     # a state out of the payload's bounds is not sent, not fatal
-            bus.publish(NeighbourState(**autopilot.neighbour_state_fields()))
-            for report in autopilot.drain_fault_reports():
-                bus.publish_fault(FaultReport(**report))
-        except PayloadError as exc:
-            bus.stats["unsendable"] = bus.stats.get("unsendable", 0) + 1
-            bus.stats["last_error"] = f"publish: {exc}"
-        autopilot.update_neighbours(bus.neighbours(), bus.lost())
-        autopilot.receive_fault_reports(bus.faults())
-        autopilot.status["bus_connected"] = bus.connected
+        publish_own(bus, autopilot)
+        hand_over(bus, autopilot)
         next_t = max(next_t + period, clock.now())
         await _sleep_watching_losses(bus, autopilot, clock, next_t)
+
+
+def publish_own(bus, autopilot) -> None:
+    """Publish our state and pending fault reports (one out of the payload's bounds is
+    counted as unsendable, not fatal)."""
+    from swarm_sitl.bus import FaultReport, NeighbourState, PayloadError
+    try:
+        bus.publish(NeighbourState(**autopilot.neighbour_state_fields()))
+        for report in autopilot.drain_fault_reports():
+            bus.publish_fault(FaultReport(**report))
+    except PayloadError as exc:
+        bus.stats["unsendable"] = bus.stats.get("unsendable", 0) + 1
+        bus.stats["last_error"] = f"publish: {exc}"
+
+
+def hand_over(bus, autopilot) -> None:
+    """Give the autopilot the neighbours' latest states, the losses and fault reports."""
+    autopilot.update_neighbours(bus.neighbours(), bus.lost())
+    autopilot.receive_fault_reports(bus.faults())
+    autopilot.status["bus_connected"] = bus.connected
 
 
 async def _sleep_watching_losses(bus, autopilot, clock: Clock, until_t: float) -> None:

@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 from swarm_sitl.bus.auth_options import OPEN_BUS_WARNING, add_bus_auth_arguments, bus_auth_from_args
 from swarm_sitl.bus.credentials import CredentialsError
 from swarm_sitl.common import argtypes
-from swarm_sitl.common.clock import Clock, ScaledClock, sleep_wall
+from swarm_sitl.common.clock import Clock, LockstepClock, ScaledClock, sleep_wall
 from swarm_sitl.common.frames import DEFAULT_ORIGIN
 from swarm_sitl.common.lifeline import stop_with_launcher
 from swarm_sitl.common.logs import add_log_level_argument, configure_logging
@@ -83,6 +83,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--speedup", type=argtypes.positive_number, default=1.0, help="swarm seconds per wall second")
     p.add_argument("--epoch", type=argtypes.number, default=None,
                    help="time.monotonic() at swarm time 0, shared by the swarm (default: now)")
+    p.add_argument("--lockstep", type=argtypes.host_port_or_none, default=None, metavar="HOST:PORT",
+                   help="lock-step: swarm time moves only in windows granted by the time master "
+                        "at HOST:PORT (UDP; 'swarm-sitl up --speedup max' passes it); --speedup "
+                        "and --epoch are then unused; a window is one bus period (--bus-rate)")
     p.add_argument("--manual", action="store_true",
                    help="with a scenario: wait on the ground for commands instead of flying it")
     p.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4",
@@ -199,11 +203,27 @@ class PhysicsLoop:
             self.skipped_s += skip
         steps = 0
         while self.t + self.dt <= now + 1e-12 and steps < MAX_STEPS_PER_WAKE:
-            self.autopilot.tick(self.t, self.dt)
-            if self.autopilot.kill_requested:    # scenario fault "process-kill": no goodbye
-                os.kill(os.getpid(), signal.SIGKILL)
-            self.t += self.dt
+            self._tick()
             steps += 1
+        return self._stepped(steps)
+
+    def step_to(self, until: float, most: int = MAX_STEPS_PER_WAKE) -> int:
+        """Lock-step: step the ticks up to swarm time ``until`` (at most ``most``), moving
+        the clock (a LockstepClock) to the end of each; nothing is ever skipped."""
+        steps = 0
+        while self.t + self.dt <= until + 1e-9 and steps < most:
+            self._tick()
+            self.clock.advance_to(self.t)
+            steps += 1
+        return self._stepped(steps)
+
+    def _tick(self) -> None:
+        self.autopilot.tick(self.t, self.dt)
+        if self.autopilot.kill_requested:    # scenario fault "process-kill": no goodbye
+            os.kill(os.getpid(), signal.SIGKILL)
+        self.t += self.dt
+
+    def _stepped(self, steps: int) -> int:
         self.ticks += steps
         if self.ticks % 100 < steps:               # about once a swarm second
             self.autopilot.status["real_time_factor"] = round(self.real_time_factor(), 3)
@@ -237,9 +257,9 @@ async def run_vehicle(cfg: Config, *, stdout=None) -> int:
 
     stdout = stdout or sys.stdout
     args = cfg.args
-    clock = ScaledClock(speedup=args.speedup, epoch=args.epoch)
+    clock = ScaledClock(speedup=args.speedup, epoch=args.epoch) if args.lockstep is None else LockstepClock()
     autopilot = Autopilot(args.sysid, cfg.airframe, cfg.scenario, clock, manual=args.manual,
-                          start=args.start, seed=args.seed, speedup=args.speedup)
+                          start=args.start, seed=args.seed, speedup=clock.speedup)
     loop = asyncio.get_running_loop()
     stop = asyncio.Event()
     stop_asked = [math.nan]                      # CLOCK_MONOTONIC of the signal
@@ -295,10 +315,14 @@ async def run_vehicle(cfg: Config, *, stdout=None) -> int:
 
         try:
             async with asyncio.TaskGroup() as tg:
-                tg.create_task(physics.run(), name="physics")
+                if args.lockstep is not None:
+                    from vehicles.lockstep_link import vehicle_lockstep
+                    tg.create_task(vehicle_lockstep(stack, cfg, physics, bus, autopilot, clock), name="lockstep")
+                else:
+                    tg.create_task(physics.run(), name="physics")
+                    if bus is not None:
+                        tg.create_task(bus_loop(bus, autopilot, clock, args.bus_rate), name="bus")
                 tg.create_task(endpoint.run(), name="mavlink")
-                if bus is not None:
-                    tg.create_task(bus_loop(bus, autopilot, clock, args.bus_rate), name="bus")
                 tg.create_task(announce_ready(), name="ready")
                 tg.create_task(wait_for_stop(), name="stop")
         except* _Stop:

@@ -99,7 +99,10 @@ class ManualClock:
         """Move time on by ``dt`` seconds and wake every sleeper now due."""
         if dt < 0:
             raise ValueError("time cannot go backwards")
-        self._t += dt
+        self._move_to(self._t + dt)
+
+    def _move_to(self, t: float) -> None:
+        self._t = t
         due = [s for s in self._sleepers if s[0] <= self._t]
         for entry in due:
             self._sleepers.remove(entry)
@@ -117,3 +120,23 @@ class ManualClock:
         finally:
             if entry in self._sleepers:        # cancelled while sleeping
                 self._sleepers.remove(entry)
+
+
+class LockstepClock(ManualClock):
+    """Swarm time in lock-step (:mod:`swarm_sitl.common.lockstep`): it moves only when the
+    owner steps it (:meth:`advance_to`: a vehicle at each physics tick of a granted window,
+    the time master at each grant), never with the wall clock.
+
+    ``speedup`` is 1: the "wall" time of :func:`wall_now` and :func:`sleep_wall` is swarm
+    time too, so MAVLink streams, notices and client timeouts run per swarm second (as in
+    PX4's lock-step SITL, a client sees the vehicle's time, faster than its own when the
+    swarm runs faster than real time, frozen while the swarm waits for a slow member).
+    """
+
+    def __init__(self, start: float = 0.0) -> None:
+        super().__init__(start, speedup=1.0)
+
+    def advance_to(self, t: float) -> None:
+        """Move time on to ``t`` seconds (no-op if it is already there or past)."""
+        if t > self._t:
+            self._move_to(float(t))

@@ -28,6 +28,7 @@ import argparse
 import asyncio
 import contextlib
 import json
+import math
 import signal
 import sys
 import tempfile
@@ -40,6 +41,7 @@ from swarm_sitl.bus import ClientAuth, SwarmCredentials, SwarmObserver
 from swarm_sitl.common.clock import ScaledClock
 from swarm_sitl.launch.children import ChildProcess, StartupError, exit_reason
 from swarm_sitl.launch.fleet import Fleet
+from swarm_sitl.launch.lockstep import TimeMaster, lockstep_asked, lockstep_vehicle_argv, speedup_label
 from swarm_sitl.launch.options import router_argv, swarm_signing, vehicle_argv, web_argv
 from swarm_sitl.launch.watch import SwarmWatch
 from swarm_sitl.mavlink.signing import SigningError, describe
@@ -101,6 +103,7 @@ class UpRun:
         self.vehicles: dict[int, ChildProcess] = {}
         self.endpoints: dict[int, str] = {}
         self.clock: ScaledClock | None = None
+        self.master: TimeMaster | None = None     # lock-step: the time master, its clock ours
         self.bus_credentials: SwarmCredentials | None = None    # --bus-auth usrpwd
         self.flying_from_s = 0.0
         self._signals = 0
@@ -143,6 +146,8 @@ class UpRun:
             self._check_children()          # before the stop: what died on its own
             if observer is not None:
                 observer.close()
+            if self.master is not None:
+                self.master.close()
             await asyncio.shield(self.fleet.stop())
             if self.bus_credentials is not None:        # this run's secrets die with it
                 self.bus_credentials.remove()
@@ -160,6 +165,8 @@ class UpRun:
         started = time.monotonic()
         epoch = started + self.args.start_delay
         self.clock = ScaledClock(self.args.speedup, epoch)
+        if lockstep_asked(self.args):
+            await self._start_master()
         forking = self.args.spawn == "fork"
         if forking:                    # it imports while the router starts
             await self.fleet.start_forkserver()
@@ -169,6 +176,8 @@ class UpRun:
         # so waiting for the router first would only add its start-up time to theirs.
         for sysid in self.sysids:
             argv = vehicle_argv(self.args, sysid, epoch, self.router_endpoint, self.log_dir, creds)
+            if self.master is not None:
+                argv = lockstep_vehicle_argv(argv, self.master.address)
             self.vehicles[sysid] = await self.fleet.start(f"vehicle-{sysid}", argv, fork=forking)
         await self.fleet.wait_ready([router], 15.0)
         timeout = self.args.ready_timeout or 20.0 + 0.5 * len(self.sysids)
@@ -178,7 +187,7 @@ class UpRun:
         self.flying_from_s = max(0.0, self.clock.now())   # every vehicle's physics is running
         self._emit({"event": "up", "scenario": self.scenario.name, "swarm": self.args.swarm,
                     "router": self.router_endpoint, "router_pid": self.fleet.children[0].pid,
-                    "speedup": self.args.speedup, "epoch": epoch,
+                    "speedup": speedup_label(self.args), "lockstep": self.master is not None, "epoch": epoch,
                     "ready_after_s": round(time.monotonic() - started, 3),
                     "log_dir": str(self.log_dir),
                     "signing": describe(getattr(self.args, "signing", None)),
@@ -195,7 +204,22 @@ class UpRun:
                                  clock=self.clock, auth=None if creds is None
                                  else ClientAuth.from_file(creds.readers["observer"]))
         await _in_daemon_thread(lambda: observer.open(timeout_s=10.0))
+        if self.master is not None:          # swarm time 0 once the observer listens
+            self.master.start()
         return observer
+
+    async def _start_master(self) -> None:
+        """Lock-step: the time master, whose clock becomes the launcher's swarm clock."""
+        from swarm_sitl.common.lockstep import window_s
+        from vehicles.bus_link import default_bus_rate
+        cap = None if not math.isfinite(self.args.speedup) else self.args.speedup
+        self.master = await TimeMaster(self.sysids, window_s(default_bus_rate(len(self.sysids))), cap,
+                                       on_drop=self._on_lockstep_drop).open()
+        self.clock = self.master.clock
+
+    def _on_lockstep_drop(self, sysid: int, why: str) -> None:
+        self._emit({"event": "lockstep-dropped", "sysid": sysid, "why": why},
+                   text=f"lock-step: vehicle {sysid} left the barrier: {why}")
 
     def _bus_credentials(self) -> SwarmCredentials | None:
         """Fresh credentials for this run (--bus-auth usrpwd) in a new 0700 directory of the
@@ -214,7 +238,8 @@ class UpRun:
 
     async def _watch(self, observer: SwarmObserver) -> dict | None:
         """Poll the observer; returns the report (until-converged) or runs until cancelled."""
-        self.watch = SwarmWatch(self.scenario, self.args.hold if self.args.until_converged else None)
+        self.watch = SwarmWatch(self.scenario, self.args.hold if self.args.until_converged else None,
+                                window_s=None if self.master is None else self.master.barrier.window)
         deadline_s = self.args.deadline or self.scenario.duration_s
         live = self._live_table()
         with live if live is not None else contextlib.nullcontext():
@@ -244,7 +269,7 @@ class UpRun:
         summary = self.watch.summary(observer)
         died = self._died()
         return {
-            "event": "report", "scenario": self.scenario.name, "speedup": self.args.speedup,
+            "event": "report", "scenario": self.scenario.name, "speedup": speedup_label(self.args),
             **summary,
             # a vehicle that died is not converged: the formation of the others may be
             "converged": summary["converged"] and not died,
@@ -254,6 +279,7 @@ class UpRun:
             "all_ready_at_s": round(self.flying_from_s, 3),
             "deadline_s": self.args.deadline or self.scenario.duration_s,
             "interrupted": interrupted,
+            **({} if self.master is None else {"lockstep": self.master.report()}),
         }
 
     # -- children -------------------------------------------------------------------------
@@ -269,6 +295,8 @@ class UpRun:
                      "at_s": None if self.clock is None else round(self.clock.now(), 3),
                      "log": str(child.log_path), "log_tail": tail.splitlines()}
             self.exits.append(event)
+            if self.master is not None and sysid is not None:
+                self.master.drop(sysid, f"its process exited ({event['reason']})")
             if expected:
                 text = f"{child.name} (pid {child.pid}) exited as the scenario asks: {event['reason']}"
             else:
@@ -335,7 +363,7 @@ class UpRun:
         t_now = self.clock.now() if self.clock else 0.0
         signing = getattr(self.args, "signing", None)
         table = Table(title=f"swarm {self.args.swarm!r} - {self.scenario.name} - t = {t_now:.1f} s "
-                            f"(x{self.args.speedup:g}) - router {self.router_endpoint}"
+                            f"(x{speedup_label(self.args)}) - router {self.router_endpoint}"
                             + ("" if signing is None else f" - signed, key id {signing.fingerprint}")
                             + ("" if (router := self._exit_of("router")) is None
                                else f" - router DIED: {router['reason']}"))

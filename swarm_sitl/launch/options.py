@@ -31,6 +31,14 @@ HOLD_S = 3.0                # swarm seconds convergence must hold
 _delay = checked(number, lambda v: 0.0 <= v <= 600.0, "must be 0..600 seconds")
 
 
+_speedup_number = checked(number, lambda v: v > 0, "must be > 0")
+
+
+def _speedup(text: str) -> float:
+    """A positive number, or "max" (infinity: lock-step at the slowest vehicle's pace)."""
+    return float("inf") if text.strip().lower() == "max" else _speedup_number(text)
+
+
 _swarm = from_validator(check_swarm_name)          # BusConfigError is a ValueError
 _web_address = from_validator(lambda text: format_host_port(parse_host_port(text, default_host="127.0.0.1")))
 
@@ -39,8 +47,13 @@ def add_up_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``swarm-sitl up`` (called by :mod:`swarm_sitl.cli`)."""
     parser.add_argument("--scenario", default=DEFAULT_SCENARIO,
                         help=f"built-in scenario name or TOML path (default {DEFAULT_SCENARIO})")
-    parser.add_argument("--speedup", type=positive_number, default=1.0,
-                        help="swarm time / wall time, the same for every vehicle (default 1)")
+    parser.add_argument("--speedup", type=_speedup, default=1.0,
+                        help="swarm time / wall time, the same for every vehicle (default 1); "
+                             "'max': lock-step, as fast as the slowest vehicle allows")
+    parser.add_argument("--lockstep", action="store_true",
+                        help="lock-step time: swarm time moves only once every vehicle has "
+                             "stepped (no skipped physics, skew <= one bus period); with "
+                             "--speedup X at most X times real time (docs/architecture.md)")
     parser.add_argument("--manual", action="store_true",
                         help="vehicles wait on the ground, disarmed, for commands")
     parser.add_argument("--until-converged", action="store_true",

@@ -137,14 +137,21 @@ class SwarmWatch:
     the report's figures). ``hold_s``: :attr:`convergence`. ``members``: :attr:`members`
     (a :class:`MemberSeparation`, the fault tests' figures). ``clock_lag``: :attr:`clock`
     (a :class:`ClockLag`, the benchmarks' skew). Parts not asked for are None.
+    Always: :attr:`formation` (when formation flight began, :class:`FormationStart`).
+    ``window_s`` (lock-step): convergence is judged once per window, from the states of
+    that window (:class:`WindowedStates`), not from whatever the last poll saw.
     """
 
     def __init__(self, scenario, hold_s: float | None = None, *, members: bool = False,
-                 clock_lag: bool = False) -> None:
+                 clock_lag: bool = False, window_s: float | None = None) -> None:
+        from swarm_sitl.launch.window_watch import FormationStart, WindowedStates
         self.separation = SeparationTracker(tuple(scenario.obstacles))
         self.convergence = ConvergenceWatch(scenario, hold_s) if hold_s is not None else None
         self.members = MemberSeparation() if members else None
         self.clock = ClockLag() if clock_lag else None
+        self.formation = FormationStart([v.sysid for v in scenario.vehicles])
+        self.windows = None if window_s is None or hold_s is None else WindowedStates(
+            self.formation.sysids, window_s)
 
     def step(self, observer, now_s: float = math.nan) -> bool:
         """Take every new sample (``now_s``: the shared clock, swarm s; needed for the
@@ -152,6 +159,9 @@ class SwarmWatch:
         lost = observer.lost()
         for sample in observer.drain_samples():
             s = sample.state
+            self.formation.update(s)
+            if self.windows is not None:
+                self.windows.add(s)
             if self.members is not None:
                 self.members.update(s)
             if self.clock is not None:
@@ -164,6 +174,11 @@ class SwarmWatch:
             self.members.excluded.update(observer.lost())
         if self.convergence is None:
             return False
+        if self.windows is not None:
+            done = self.convergence.converged_at_s is not None
+            for t, positions, active in self.windows.complete(lost):
+                done = self.convergence.update(t, positions, active) or done
+            return done
         states = observer.states()
         positions = {sid: o.state.position_m for sid, o in states.items()}
         active = {sid: o.state.active and sid not in lost for sid, o in states.items()}
@@ -173,9 +188,13 @@ class SwarmWatch:
         """The report's figures (metres, swarm seconds), JSON-ready."""
         at = None if self.convergence is None else self.convergence.converged_at_s
         finite = lambda v: None if not math.isfinite(v) else round(v, 3)  # noqa: E731
+        start = self.formation.at_s
         return {
             "converged": at is not None,
             "convergence_time_s": None if at is None else round(at, 3),
+            # issue 14: counted from the start of formation flight (after take-off)
+            "formation_start_s": None if start is None else round(start, 3),
+            "convergence_from_formation_s": None if at is None or start is None else round(at - start, 3),
             "min_separation_m": finite(self.separation.vehicle_min_m),
             "closest_pair": self.separation.closest_pair,
             "min_obstacle_distance_m": finite(self.separation.obstacle_min_m),
