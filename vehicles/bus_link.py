@@ -46,8 +46,10 @@ def publish_own(bus, autopilot) -> None:
 
 
 def hand_over(bus, autopilot) -> None:
-    """Give the autopilot the neighbours' latest states, the losses and fault reports."""
-    autopilot.update_neighbours(bus.neighbours(), bus.lost())
+    """Give the autopilot the neighbours' latest states, the losses and fault reports.
+    By sysid: the planner's neighbour table keeps the order it first hears them in, and
+    its sums over neighbours must not depend on which state happened to arrive first."""
+    autopilot.update_neighbours(dict(sorted(bus.neighbours().items())), sorted(bus.lost()))
     autopilot.receive_fault_reports(bus.faults())
     autopilot.status["bus_connected"] = bus.connected
 

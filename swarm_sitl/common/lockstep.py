@@ -55,8 +55,10 @@ def window_end(k: int, window: float) -> float:
 
 
 def window_of(time_s: float, window: float) -> int:
-    """The window a published state (swarm time ``time_s``) belongs to."""
-    return math.floor(time_s / window + 1e-6)
+    """The window a state published at its end belongs to: a vehicle's state carries the
+    time at the end of its last tick (``Autopilot.time_s``), the window's end, give or take
+    the rounding of summed ticks (0.1 s may read 0.09999999999999999)."""
+    return round(time_s / window) - 1
 
 
 def _sysid(obj: dict, key: str = "sysid") -> int:
