@@ -2,7 +2,7 @@
 
     python benchmarks/bench_swarm.py startup [--repeat 5] [--spawn fork|exec] [--bus-auth usrpwd|none|both]
     python benchmarks/bench_swarm.py scale [--sizes 6,20,50] [--seconds 30] [--bus-auth usrpwd|none|both]
-    python benchmarks/bench_swarm.py speedup [--speedups 1,2,4,8] [--deadline 300] [--start-delay 12]
+    python benchmarks/bench_swarm.py speedup [--speedups 1,10,20,max] [--lockstep] [--deadline 300] [--start-delay 12]
     python benchmarks/bench_swarm.py payload
     python benchmarks/bench_swarm.py profile [--vehicles 50] [--seconds 20]   (needs py-spy)
 
@@ -10,9 +10,9 @@ startup  wall time from starting `swarm-sitl up` to six HEARTBEATs on the GCS po
 scale    real-time factor and CPU per vehicle for N vehicles on a grid (target: 50 at real time
          on 2 cores). Figures come from each vehicle's own "stopped" line (physics loop real-time
          factor, excluding any skipped catch-up time, and its process CPU seconds).
-speedup  six-agents --until-converged at each speedup: convergence time, smallest separation,
-         and clock skew between vehicles (the spread of each vehicle's median lag of its
-         published swarm time behind the observer's clock on the same epoch and speedup).
+speedup  six-agents --until-converged at each speedup ("max": lock-step): convergence time (also
+         from the start of formation flight, against the 78 s kinematic bound), skipped
+         physics, and clock skew (see bench_speedup).
 
 --bus-auth: `swarm-sitl up --bus-auth` (usrpwd, the default, or none: an open bus); "both"
 interleaves them (usrpwd, none, usrpwd, ...) so a drift of the load falls on both alike.
@@ -267,25 +267,42 @@ def bench_scale(sizes: list[int], seconds: float, bus_auth: str = "usrpwd") -> l
 
 # ---------------------------------------------------------------- speedup
 
-def bench_speedup(speedups: list[float], deadline_s: float, start_delay_s: float) -> list[dict]:
+KINEMATIC_BOUND_S = 78.0    # six-agents, fixed slot order, |h| <= 0.25 m per 1 s period
+
+
+def bench_speedup(speedups: list[str], deadline_s: float, start_delay_s: float,
+                  lockstep: bool = False) -> list[dict]:
+    """``speedups``: numbers or "max" (lock-step); ``lockstep``: numbers run lock-step too,
+    capped at that speedup. Skew: free-running, the spread of the vehicles' median lag
+    behind the observer's clock; lock-step, the largest spread of the swarm's latest
+    published swarm times the observer saw (the barrier bounds it by one window)."""
     from swarm_sitl.common.clock import ScaledClock
     from swarm_sitl.launch.watch import SwarmWatch
     from swarm_sitl.scenario import load_scenario
     rows = []
-    for speedup in speedups:
+    for label in speedups:
+        locked = lockstep or label == "max"
+        speedup = math.inf if label == "max" else float(label)
         gcs_port = free_udp_port()
         sink = UdpSink(gcs_port)
-        launcher = Launcher("six-agents", speedup, gcs_port, "--until-converged",
+        launcher = Launcher("six-agents", label, gcs_port, "--until-converged",
                             "--deadline", str(deadline_s), "--seed", "1",
-                            "--start-delay", str(start_delay_s))
+                            "--start-delay", str(0.0 if locked else start_delay_s),
+                            *(["--lockstep"] if locked else []))
         watch = SwarmWatch(load_scenario("six-agents"), clock_lag=True)
         lags = watch.clock.lags_s           # per vehicle, once the scenario runs
+        spread = 0.0
         try:
             up = launcher.wait_event("up", 90 + start_delay_s)
-            clock = ScaledClock(speedup, up["epoch"])
             with launcher.observer(up) as observer:
+                clock = ScaledClock(speedup, up["epoch"]) if not locked else None
                 while launcher.proc.poll() is None:
-                    watch.step(observer, clock.now())
+                    if clock is not None:
+                        watch.step(observer, clock.now())
+                    states = observer.states()
+                    if len(states) == 6:
+                        times = [o.state.time_s for o in states.values()]
+                        spread = max(spread, max(times) - min(times))
                     time.sleep(0.02)
             report = launcher.wait_event("report", 5)
         finally:
@@ -293,16 +310,25 @@ def bench_speedup(speedups: list[float], deadline_s: float, start_delay_s: float
             sink.close()
         stats = launcher.vehicle_stats()
         medians = {s: statistics.median(v) for s, v in lags.items() if v}
+        from_formation = report.get("convergence_from_formation_s")
+        wall_s = round(time.monotonic() - launcher.started, 1)
         rows.append({
-            "speedup": speedup, "converged": report["converged"],
+            "speedup": label, "lockstep": locked, "converged": report["converged"],
             "convergence_time_s": report["convergence_time_s"],
+            "formation_start_s": report.get("formation_start_s"),
+            "convergence_from_formation_s": from_formation,
+            "ratio_to_78s_bound": None if from_formation is None else round(from_formation / KINEMATIC_BOUND_S, 3),
             "min_separation_m": report["min_separation_m"],
-            "all_ready_at_s": report["all_ready_at_s"],
-            "wall_s": round(time.monotonic() - launcher.started, 1),
+            "wall_s": wall_s,
+            "swarm_s_per_wall_s": round(report["ended_at_s"] / wall_s, 2),
             "real_time_factor_min": min((s["real_time_factor"] for s in stats), default=None),
             "skipped_s_max": max((s["skipped_s"] for s in stats), default=None),
-            "lag_median_swarm_s": round(statistics.median(medians.values()), 3) if medians else None,
-            "clock_skew_swarm_s": round(max(medians.values()) - min(medians.values()), 3) if medians else None,
+            "ticks_missing_max": max((round(s["sim_time_s"] / 0.01) - s["ticks"] for s in stats), default=None),
+            "late_windows": sum(s.get("lockstep", {}).get("late_windows", 0) for s in stats),
+            "clock_skew_swarm_s": (round(spread, 3) if locked else
+                                   round(max(medians.values()) - min(medians.values()), 3) if medians else None),
+            "window_wall_mean_s": report.get("lockstep", {}).get("window_wall_mean_s"),
+            "loadavg_1min_after": round(os.getloadavg()[0], 1),
         })
         print(json.dumps(rows[-1]), flush=True)
     return rows
@@ -369,7 +395,9 @@ def main() -> int:
     p.add_argument("--seconds", type=float, default=30.0)
     p.add_argument("--bus-auth", choices=("usrpwd", "none", "both"), default="usrpwd")
     p = sub.add_parser("speedup")
-    p.add_argument("--speedups", default="1,2,4,8")
+    p.add_argument("--speedups", default="1,10,20,max",
+                   help="comma-separated numbers, or max (lock-step as fast as the slowest vehicle)")
+    p.add_argument("--lockstep", action="store_true", help="run the numbered speedups lock-step too (capped)")
     p.add_argument("--deadline", type=float, default=300.0)
     p.add_argument("--start-delay", type=float, default=12.0,
                    help="wall seconds from launch to swarm time 0, so every speedup starts alike")
@@ -392,7 +420,8 @@ def main() -> int:
     elif args.what == "scale":
         bench_scale([int(x) for x in args.sizes.split(",")], args.seconds, args.bus_auth)
     else:
-        bench_speedup([float(x) for x in args.speedups.split(",")], args.deadline, args.start_delay)
+        bench_speedup([x.strip() for x in args.speedups.split(",")], args.deadline, args.start_delay,
+                      args.lockstep)
     return 0
 
 

@@ -23,7 +23,7 @@ class FormationStart:
     entered_s: dict[int, float] = field(default_factory=dict)
 
     def update(self, state) -> None:
-        if state.mode == FORMATION_MODE and state.sysid in self.sysids:
+        if getattr(state, "mode", None) == FORMATION_MODE and state.sysid in self.sysids:
             self.entered_s.setdefault(state.sysid, state.time_s)
 
     @property
