@@ -14,6 +14,10 @@ One asyncio TaskGroup runs:
   at most 20 times per wall second, at least twice per swarm second: neighbours count as
   fresh for 2 swarm s). It never blocks: with no router reachable the vehicle flies alone.
 
+With ``--lockstep HOST:PORT`` the physics and bus loops give way to one window loop
+(:mod:`vehicles.lockstep_link`) on a :class:`~swarm_sitl.common.clock.LockstepClock`: swarm
+time moves only through windows granted by the time master, every tick is stepped.
+
 Resources live in an AsyncExitStack; SIGINT/SIGTERM cancel the group (exit 0 within a second,
 the flight log flushed). A log it cannot write (flight log or stderr: a full disk, EIO, ...)
 never stops it: one warning, one STATUSTEXT, no more writes (:mod:`vehicles.recorder`).

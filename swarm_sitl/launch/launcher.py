@@ -1,7 +1,8 @@
 """``swarm-sitl up``: the Zenoh router plus one ``swarm-vehicle`` process per vehicle.
 
 One swarm-wide clock: every vehicle gets the same ``--epoch`` (CLOCK_MONOTONIC at launch)
-and ``--speedup``. Readiness is signalled, never slept for: the router and each vehicle
+and ``--speedup``; in lock-step (``--speedup max``, ``--lockstep``) a time master grants
+windows of swarm time instead (:mod:`swarm_sitl.launch.lockstep`) and is the launcher's clock. Readiness is signalled, never slept for: the router and each vehicle
 print a JSON ready line. Each child runs in its own process group; stopping (Ctrl-C, the
 launcher's own SIGTERM, or any error) sends SIGTERM to every group, waits up to a deadline,
 then SIGKILLs what is left (:mod:`swarm_sitl.launch.fleet`). A second Ctrl-C skips the wait.

@@ -103,3 +103,37 @@ def test_lockstep_at_max_speed_flies_as_at_4x_with_no_skipped_physics(procs, uni
 
     # skew: the swarm's latest published times never more than one window apart
     assert 0.0 <= spread <= window + 1e-6, spread
+
+
+def test_a_vehicle_that_dies_leaves_the_barrier_and_the_others_fly_on(procs, unique_swarm, tmp_path):
+    """Scenario fault "process-kill": vehicle 3 SIGKILLs itself at 30 s; the launcher drops it
+    from the barrier at once (its process exited) and the five others converge without it."""
+    report, _ = run(procs, unique_swarm, tmp_path, "--speedup", "max", "--scenario", "agent-killed-at-30s")
+    lock = report["lockstep"]
+    assert list(lock["dropped"]) == ["3"] and "exited" in lock["dropped"]["3"], lock
+    assert lock["members"] == [1, 2, 4, 5, 6], lock
+    assert report["converged"] and report["lost"] == [3], report
+    lines = vehicle_exit_lines(tmp_path)
+    for sysid in (1, 2, 4, 5, 6):
+        assert lines[sysid]["skipped_s"] == 0.0 and lines[sysid]["ticks"] >= round(report["convergence_time_s"] / 0.01)
+
+
+def test_a_frozen_vehicle_is_dropped_after_the_wall_timeout(procs, unique_swarm, tmp_path):
+    """SIGSTOP one vehicle: swarm time stops (the barrier waits for it), then after the
+    member timeout (10 wall s) the master drops it, says so, and time moves on."""
+    import os
+    import signal
+    launcher = procs.start(up_argv(unique_swarm, tmp_path, "--speedup", "max", "--deadline", "30"),
+                           name="swarm-sitl up frozen")
+    up = launcher.wait_json(lambda o: o.get("event") == "up", 90)
+    pid = next(v["pid"] for v in up["vehicles"] if v["sysid"] == 2)
+    os.kill(pid, signal.SIGSTOP)
+    try:
+        dropped = launcher.wait_json(lambda o: o.get("event") == "lockstep-dropped", 60)
+    finally:
+        os.kill(pid, signal.SIGCONT)
+    assert dropped["sysid"] == 2 and "no done for window" in dropped["why"], dropped
+    report = launcher.wait_json(lambda o: o.get("event") == "report", WALL_LIMIT_S)
+    assert report["ended_at_s"] >= 30.0, report                  # time went on without it
+    assert report["lockstep"]["members"] == [1, 3, 4, 5, 6], report
+    launcher.wait_exit(30)

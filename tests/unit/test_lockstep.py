@@ -254,3 +254,19 @@ def test_master_grants_over_udp_repeats_a_lost_grant_and_drops_an_exited_vehicle
             for s in socks.values():
                 s.close()
     asyncio.run(main())
+
+
+def test_up_takes_speedup_max_as_lockstep_and_refuses_nonsense():
+    import argparse
+    from swarm_sitl.launch.lockstep import lockstep_asked, speedup_label
+    from swarm_sitl.launch.options import add_up_arguments
+    parser = argparse.ArgumentParser()
+    add_up_arguments(parser)
+    fast = parser.parse_args(["--speedup", "max"])
+    assert lockstep_asked(fast) and speedup_label(fast) == "max"
+    capped = parser.parse_args(["--lockstep", "--speedup", "4"])
+    assert lockstep_asked(capped) and speedup_label(capped) == 4.0
+    assert not lockstep_asked(parser.parse_args(["--speedup", "20"]))
+    for bad in ("0", "-1", "fast", "nan"):
+        with pytest.raises(SystemExit):
+            parser.parse_args(["--speedup", bad])
