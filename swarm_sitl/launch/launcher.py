@@ -334,7 +334,9 @@ class UpRun:
         if self.args.json:
             print(json.dumps(report), flush=True)
             return
-        verdict = (f"converged at t = {report['convergence_time_s']:.1f} s (held {report['hold_s']:g} s)"
+        since = report.get("convergence_from_formation_s")
+        verdict = (f"converged at t = {report['convergence_time_s']:.1f} s (held {report['hold_s']:g} s"
+                   + ("" if since is None else f"; {since:.1f} s after formation flight began") + ")"
                    if report["converged"] else f"NOT converged by t = {report['ended_at_s']:.1f} s")
         if report["died"]:
             formed = ("the others formed at t = "
