@@ -35,7 +35,9 @@ log = logging.getLogger(__name__)
 
 STATE_WAIT_S = 2.0          # wall seconds to wait for the neighbours' states of a window
 JOIN_WAIT_S = 30.0          # wall seconds to wait for every roster member's token at start
-POLL_S = 0.001              # wall seconds between two looks at the bus while waiting
+POLL_S = (0.0005, 1.5, 0.004)  # wall s between looks at the bus while waiting: first,
+                            # growth, most (the rings cannot wake us; a wait of 30 ms costs
+                            # ~12 looks, not 30, and ends at most 4 ms late)
 CHUNK_TICKS = 50            # ticks stepped before yielding to MAVLink and the bus
 
 
@@ -98,13 +100,16 @@ class LockstepLink(asyncio.DatagramProtocol):
 
 
 async def wait_until(predicate, wall_s: float) -> bool:
-    """Poll ``predicate`` every ``POLL_S`` until true (True) or ``wall_s`` passed (False)."""
+    """Poll ``predicate`` (backing off as ``POLL_S``) until true (True) or ``wall_s`` passed
+    (False)."""
     loop = asyncio.get_running_loop()
     deadline = loop.time() + wall_s
+    interval, growth, most = POLL_S
     while not predicate():
         if loop.time() > deadline:
             return False
-        await asyncio.sleep(POLL_S)
+        await asyncio.sleep(interval)
+        interval = min(most, interval * growth)
     return True
 
 
