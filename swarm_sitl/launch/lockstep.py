@@ -176,11 +176,16 @@ class TimeMaster(asyncio.DatagramProtocol):
                 await asyncio.wait_for(self._wake.wait(), wait)
             if self._started is None:
                 continue
-            now = loop.time()
-            b = self.barrier
-            if b.k < 0 and now - self._started > self.start_timeout_s:
-                for sysid in b.waiting_for():
-                    self.drop(sysid, f"no hello within {self.start_timeout_s:g} wall s")
-            for sysid in b.expire(now):
-                self.on_drop(sysid, b.dropped[sysid])
-            self._grant_if_ready()
+            try:
+                self._timers(loop.time())
+            except Exception:                # the swarm's time must not die with a bug here
+                log.exception("lock-step master timers")
+
+    def _timers(self, now: float) -> None:
+        b = self.barrier
+        if b.k < 0 and now - self._started > self.start_timeout_s:
+            for sysid in b.waiting_for():
+                self.drop(sysid, f"no hello within {self.start_timeout_s:g} wall s")
+        for sysid in b.expire(now):
+            self.on_drop(sysid, b.dropped[sysid])
+        self._grant_if_ready()
