@@ -270,3 +270,23 @@ def test_up_takes_speedup_max_as_lockstep_and_refuses_nonsense():
     for bad in ("0", "-1", "fast", "nan"):
         with pytest.raises(SystemExit):
             parser.parse_args(["--speedup", bad])
+
+
+def test_master_drops_a_vehicle_that_never_says_hello_and_starts_without_it():
+    async def main():
+        dropped = []
+        master = await TimeMaster([1, 2], 0.1, start_timeout_s=0.3,
+                                  on_drop=lambda s, why: dropped.append((s, why))).open()
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.bind(("127.0.0.1", 0))
+        sock.setblocking(False)
+        try:
+            sock.sendto(encode("hello", sysid=1), master.address)
+            master.start()
+            data = await asyncio.wait_for(asyncio.get_running_loop().sock_recv(sock, 4096), 5.0)
+            assert decode(data) == {"op": "grant", "k": 0, "until_s": 0.1, "members": [1]}
+            assert dropped == [(2, "no hello within 0.3 wall s")]
+        finally:
+            master.close()
+            sock.close()
+    asyncio.run(main())
