@@ -4,7 +4,7 @@
     python benchmarks/bench_swarm.py scale [--sizes 6,20,50] [--seconds 30] [--bus-auth usrpwd|none|both]
     python benchmarks/bench_swarm.py speedup [--speedups 1,2,4,8] [--deadline 300] [--start-delay 12]
     python benchmarks/bench_swarm.py payload
-    python benchmarks/bench_swarm.py profile [--vehicles 50] [--seconds 20]   (needs py-spy)
+    (where one vehicle's CPU goes: benchmarks/bench_profile.py, needs py-spy)
 
 startup  wall time from starting `swarm-sitl up` to six HEARTBEATs on the GCS port (target <= 3 s).
 scale    real-time factor and CPU per vehicle for N vehicles on a grid (target: 50 at real time
@@ -308,7 +308,7 @@ def bench_speedup(speedups: list[float], deadline_s: float, start_delay_s: float
     return rows
 
 
-# ---------------------------------------------------------------- payload, profile
+# ---------------------------------------------------------------- payload
 
 def bench_payload() -> dict:
     """CPU microseconds of one state's decode / construct / encode (process_time, best of 7)."""
@@ -324,36 +324,6 @@ def bench_payload() -> dict:
         return round(min(timeit.repeat(fn, number=5000, repeat=7, timer=time.process_time)) / 5000 * 1e6, 1)
     return {"payload_bytes": len(data), "decode_us": us(lambda: NeighbourState.decode(data)),
             "construct_us": us(lambda: NeighbourState(**fields)), "encode_us": us(state.encode)}
-
-
-def bench_profile(n: int, seconds: float, warmup: float, out: str) -> dict:
-    """py-spy (pip install py-spy) on vehicle 1 of an n-vehicle grid swarm at 1x."""
-    scenario = "six-agents" if n == 6 else str(
-        grid_scenario(n, Path(tempfile.mkdtemp(prefix="bench-grid-")) / f"grid-{n}.toml"))
-    gcs_port = free_udp_port()
-    sink = UdpSink(gcs_port)
-    launcher = Launcher(scenario, 1.0, gcs_port, "--ready-timeout", str(60 + 2 * n), n=n)
-    try:
-        up = launcher.wait_event("up", 90 + 2 * n)
-        time.sleep(warmup)
-        subprocess.run(["py-spy", "record", "-p", str(up["vehicles"][0]["pid"]), "-d", str(int(seconds)),
-                        "-r", "200", "-f", "raw", "-o", out, "--nonblocking"], check=True, capture_output=True)
-    finally:
-        launcher.stop()
-        sink.close()
-    inclusive: dict[str, int] = {}
-    total = 0
-    for line in Path(out).read_text().splitlines():
-        stack, _, count = line.rpartition(" ")
-        frames = stack.split(";")
-        if any(idle in frames[-1] for idle in ("select (selectors", "Condition.wait", "Event.wait")):
-            continue
-        total += int(count)
-        for frame in set(frames):
-            inclusive[frame] = inclusive.get(frame, 0) + int(count)
-    top = sorted(inclusive.items(), key=lambda kv: -kv[1])
-    return {"vehicles": n, "busy_samples": total, "raw": out,
-            "inclusive_pct": {f: round(100 * c / total, 1) for f, c in top[:40] if c < 0.9 * total}}
 
 
 def main() -> int:
@@ -374,11 +344,6 @@ def main() -> int:
     p.add_argument("--start-delay", type=float, default=12.0,
                    help="wall seconds from launch to swarm time 0, so every speedup starts alike")
     sub.add_parser("payload")
-    p = sub.add_parser("profile")
-    p.add_argument("--vehicles", type=int, default=50)
-    p.add_argument("--seconds", type=float, default=20.0)
-    p.add_argument("--warmup", type=float, default=10.0)
-    p.add_argument("--out", default="/tmp/bench-swarm-profile.txt")
     args = parser.parse_args()
     print(json.dumps({"loadavg_1_5_15": os.getloadavg(), "cpus": os.cpu_count(),
                       "date_utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime())}), flush=True)
@@ -387,8 +352,6 @@ def main() -> int:
             print(json.dumps(row))
     elif args.what == "payload":
         print(json.dumps(bench_payload()))
-    elif args.what == "profile":
-        print(json.dumps(bench_profile(args.vehicles, args.seconds, args.warmup, args.out), indent=1))
     elif args.what == "scale":
         bench_scale([int(x) for x in args.sizes.split(",")], args.seconds, args.bus_auth)
     else:

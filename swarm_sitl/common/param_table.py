@@ -72,7 +72,10 @@ class ParamTable:
             raise ParamError(f"unknown parameter {name!r}") from None
 
     def value(self, name: str) -> float:
-        return self.get(name).value
+        try:                                  # hot path: several reads per vehicle tick
+            return self._params[name].value
+        except KeyError:
+            raise ParamError(f"unknown parameter {name!r}") from None
 
     def set(self, name: str, value: float) -> Parameter:
         """Validate and store; notify listeners. Raises :class:`ParamError`."""

@@ -50,10 +50,7 @@ class Mode:
     def speeds(self) -> tuple[float, float, float]:
         """Cruise, climb and descent speeds (m/s) from the parameters, within the limits
         (``MPC_XY_VEL_MAX``, ``MPC_Z_VEL_MAX_UP``, ``MPC_Z_VEL_MAX_DN``)."""
-        value = self.ap.params.value
-        limits = self.ap.safety.limits()
-        return (min(value("MPC_XY_CRUISE"), limits.xy), min(value("MPC_TKO_SPEED"), limits.up),
-                min(value("MPC_LAND_SPEED"), limits.down))
+        return self.ap.safety.speeds()
 
 
 class Hold(Mode):
@@ -273,7 +270,8 @@ class Modes:
         input is checked before it gets here) is replaced by a hold where the vehicle is."""
         self._run[self.ap.mode](dt)
         g = self.ap.guidance
-        if not math.isfinite(g.position.sum() + g.velocity.sum() + g.yaw):   # cheap: the hot path
+        p, v = g.position.tolist(), g.velocity.tolist()      # floats: cheaper than numpy sums
+        if not math.isfinite(p[0] + p[1] + p[2] + v[0] + v[1] + v[2] + g.yaw):   # the hot path
             self.hold.enter()
             g.yaw = float(self.ap.vehicle.estimate().euler[2])
             self.ap.event(Severity.CRITICAL, "reference not finite: hold")

@@ -67,6 +67,8 @@ class Safety:
     def __init__(self, ap) -> None:
         self.ap = ap
         self._fence_breached = False
+        self._cached: dict[str, object] = {}    # limits, speeds, cylinder: until a param changes
+        ap.params.subscribe(lambda name, value: self._cached.clear())
 
     def geofence_violation(self, position) -> str:
         """Why ``position`` (ENU m) is outside the geofence (cylinder or zones), or ""."""
@@ -85,14 +87,18 @@ class Safety:
 
     def cylinder_violation(self, position) -> str:
         """Why ``position`` (ENU m) is outside the GF_MAX_* cylinder about home, or ""."""
-        ap = self.ap
-        radius = ap.params.value("GF_MAX_HOR_DIST")
-        ceiling = ap.params.value("GF_MAX_VER_DIST")
+        cylinder = self._cached.get("cylinder")
+        if cylinder is None:                  # the hot path: every tick, armed
+            ap = self.ap
+            home = [float(v) for v in ap.home]
+            cylinder = self._cached["cylinder"] = (ap.params.value("GF_MAX_HOR_DIST"),
+                                                   ap.params.value("GF_MAX_VER_DIST"), *home)
+        radius, ceiling, hx, hy, hz = cylinder
         x, y, z = (float(v) for v in position)
-        horizontal = math.hypot(x - ap.home[0], y - ap.home[1])
+        horizontal = math.hypot(x - hx, y - hy)
         if radius > 0 and horizontal > radius:
             return f"{horizontal:.0f} m from home > {radius:g} m"
-        if ceiling > 0 and z - ap.home[2] > ceiling:
+        if ceiling > 0 and z - hz > ceiling:
             return f"altitude {z:.0f} m > {ceiling:g} m"
         return ""
 
@@ -126,7 +132,25 @@ class Safety:
 
     def limits(self) -> Limits:
         """The speed limits now (``MPC_XY_VEL_MAX``, ``MPC_Z_VEL_MAX_UP/DN``,
-        ``MPC_LAND_SPEED``, ``MPC_ACC_HOR_MAX``; a table without them: PX4's defaults)."""
+        ``MPC_LAND_SPEED``, ``MPC_ACC_HOR_MAX``; a table without them: PX4's defaults).
+        Kept until a parameter changes (read every tick)."""
+        limits = self._cached.get("limits")
+        if limits is None:
+            limits = self._cached["limits"] = self._limits()
+        return limits
+
+    def speeds(self) -> tuple[float, float, float]:
+        """Cruise, climb and descent speeds (m/s): ``MPC_XY_CRUISE``, ``MPC_TKO_SPEED``,
+        ``MPC_LAND_SPEED`` within :meth:`limits`; kept until a parameter changes."""
+        speeds = self._cached.get("speeds")
+        if speeds is None:
+            value, limits = self.ap.params.value, self.limits()
+            speeds = self._cached["speeds"] = (
+                min(value("MPC_XY_CRUISE"), limits.xy), min(value("MPC_TKO_SPEED"), limits.up),
+                min(value("MPC_LAND_SPEED"), limits.down))
+        return speeds
+
+    def _limits(self) -> Limits:
         params = self.ap.params
 
         def value(name: str) -> float:

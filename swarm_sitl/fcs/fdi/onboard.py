@@ -27,6 +27,11 @@ VEHICLE_IMU_NOISE = ImuNoise(gyro_vibration_radps=0.02, accel_vibration_mps2=0.5
 #: costs about a quarter of per-sample draws, benchmarks/notes/faults.md)
 IMU_BLOCK = 256
 
+#: ``cpu_s`` times one substep in this many (and counts it this many times): reading the
+#: process CPU clock is a system call (~1.3 us, more under load), two per substep were a
+#: tenth of a flying vehicle's tick (benchmarks/RESULTS.md, "Vehicle CPU").
+CPU_SAMPLE_EVERY = 16
+
 
 def commanded_speeds(vehicle) -> tuple[float, ...]:
     """The speeds (rad/s) a ``SimulatedHexarotor``'s allocator commanded on its last
@@ -54,7 +59,8 @@ class OnboardFdi:
     attributes (a benchmark may give the detector a mismatched airframe model);
     ``isolate = False`` leaves the allocation alone (declare only). ``cpu_s``: process
     CPU seconds spent in the IMU model and the detector (not the physics), for the
-    per-vehicle budget; ``substeps``: physics substeps run.
+    per-vehicle budget, estimated from one substep in :data:`CPU_SAMPLE_EVERY`;
+    ``substeps``: physics substeps run.
     """
 
     def __init__(self, vehicle, *, noise: ImuNoise | None = None,
@@ -81,15 +87,18 @@ class OnboardFdi:
         self._pending += dt
         found: list[Detection] = []
         k = 0
+        imu, detector = self.imu, self.detector
         while self._pending >= h - 1e-9:
             self._pending -= h
             v.step(reference, h, armed)
             k += 1
             now = self.time_s = t + k * h
-            c0 = time.process_time()
-            sample = self.imu.sample(now, v.state)
-            declared = self.detector.update_all(now, sample, commanded_speeds(v))
-            self.cpu_s += time.process_time() - c0
+            if (self.substeps + k) % CPU_SAMPLE_EVERY:
+                declared = detector.update_all(now, imu.sample(now, v.state), commanded_speeds(v))
+            else:
+                c0 = time.process_time()
+                declared = detector.update_all(now, imu.sample(now, v.state), commanded_speeds(v))
+                self.cpu_s += CPU_SAMPLE_EVERY * (time.process_time() - c0)
             if declared:
                 if self.isolate:
                     weights = list(v.allocation_weights)
