@@ -105,6 +105,7 @@ class MotorFaultDetector:
         self._candidate: tuple[int, ...] = ()
         self._streak = 0
         self._detections: list[Detection] = []
+        self._declared: tuple[int, ...] = ()      # failed_motors, kept for the hot path
         self.last_statistic = 0.0
         self.last_energy = 0.0
         self.last_residual = (0.0, 0.0, 0.0, 0.0)
@@ -114,6 +115,7 @@ class MotorFaultDetector:
         """Drop the declared faults (e.g. after a repair or ``clear-failure``) and re-learn
         the baseline; filters and the motor model keep running."""
         self._detections = []
+        self._declared = ()
         self._candidate = ()
         self._streak = 0
         self._baseline_ready = False
@@ -179,17 +181,21 @@ class MotorFaultDetector:
             pred[1] += col[1] * u
             pred[2] += col[2] * u
             pred[3] += col[3] * u
-        p, q, r = ((a + b) * 0.5 for a, b in zip(gyro, last))
+        g0, g1, g2 = gyro
+        l0, l1, l2 = last
+        p, q, r = (g0 + l0) * 0.5, (g1 + l1) * 0.5, (g2 + l2) * 0.5
         jx, jy, jz = self._jx, self._jy, self._jz
         meas = (self._mass * imu.accel[2],
-                jx * (gyro[0] - last[0]) / dt - (jy - jz) * q * r,
-                jy * (gyro[1] - last[1]) / dt - (jz - jx) * p * r,
-                jz * (gyro[2] - last[2]) / dt - (jx - jy) * p * q + self._kt2 * sum(self._w) * r
+                jx * (g0 - l0) / dt - (jy - jz) * q * r,
+                jy * (g1 - l1) / dt - (jz - jx) * p * r,
+                jz * (g2 - l2) / dt - (jx - jy) * p * q + self._kt2 * sum(self._w) * r
                 + self._yaw_drag * r * abs(r))
         a = self._alpha
         f = self._filtered
-        for k in range(4):
-            f[k] += a * ((meas[k] - pred[k]) - f[k])
+        f[0] += a * ((meas[0] - pred[0]) - f[0])
+        f[1] += a * ((meas[1] - pred[1]) - f[1])
+        f[2] += a * ((meas[2] - pred[2]) - f[2])
+        f[3] += a * ((meas[3] - pred[3]) - f[3])
         fw = self._filtered_w_sq
         for i, u in enumerate(mean_sq):
             fw[i] += a * (u - fw[i])
@@ -209,20 +215,23 @@ class MotorFaultDetector:
             else:
                 return ()
 
-        residual = [fk - bk for fk, bk in zip(f, self._baseline)]
-        z = [rk * s for rk, s in zip(residual, self._inv_sigma)]
-        z_sq = sum(v * v for v in z)
+        bl, s = self._baseline, self._inv_sigma
+        residual = [f[0] - bl[0], f[1] - bl[1], f[2] - bl[2], f[3] - bl[3]]
+        z = [residual[0] * s[0], residual[1] * s[1], residual[2] * s[2], residual[3] * s[3]]
+        z0, z1, z2, z3 = z
+        z_sq = sum((z0 * z0, z1 * z1, z2 * z2, z3 * z3))
         best, best_g, second_g, best_a = 0, 0.0, 0.0, 0.0
-        declared = self.failed_motors
-        for i in range(self._n):
+        declared = self._declared
+        norms = self._col_norm_sq
+        for i, col in enumerate(self._white_cols):
             if i + 1 in declared:
                 continue
-            col = self._white_cols[i]
-            dot = col[0] * z[0] + col[1] * z[1] + col[2] * z[2] + col[3] * z[3]
-            loss = -dot / self._col_norm_sq[i]
+            dot = col[0] * z0 + col[1] * z1 + col[2] * z2 + col[3] * z3
+            norm = norms[i]
+            loss = -dot / norm
             if loss <= 0.0:
                 continue
-            g = dot * dot / self._col_norm_sq[i]
+            g = dot * dot / norm
             if g > best_g:
                 best, best_g, second_g, best_a = i + 1, g, best_g, loss
             elif g > second_g:
@@ -276,6 +285,7 @@ class MotorFaultDetector:
                 thrust_factor=factor, statistic=statistic, margin=margin,
                 residual=tuple(residual)))
         self._detections.extend(found)
+        self._declared = self.failed_motors
         self._holdoff_until = t + c.holdoff_s
         self._candidate, self._streak = (), 0
         return tuple(found)
