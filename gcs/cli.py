@@ -203,7 +203,7 @@ def _run_monitor(args) -> int:
     except LinkError as exc:
         return _error(str(exc), EXIT_LOCAL)
     with link:
-        return run_monitor(link, duration_s=args.duration, origin=tuple(args.origin))
+        return run_monitor(link, duration_s=args.duration, origin=tuple(args.origin), page=args.page)
 
 
 def _run_record(args) -> int:

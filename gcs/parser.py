@@ -67,6 +67,7 @@ from swarm_sitl.common.argtypes import (checked, from_validator, integer, motor,
                                         origin, parse_host_port, point, positive_number, sysid,
                                         thrust_left, udp_address)
 from swarm_sitl.common.frames import DEFAULT_ORIGIN
+from swarm_sitl.common.table_view import add_page_argument
 from swarm_sitl.common.logs import add_log_level_argument
 from swarm_sitl.mavlink.signing_options import add_signing_arguments
 
@@ -124,6 +125,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("monitor", help="live table until Ctrl-C")
     p.add_argument("--duration", type=positive_number, default=None, metavar="S",
                    help="stop after S seconds (default: run until Ctrl-C)")
+    add_page_argument(p)
 
     for name, text in (("arm", "arm the motors"), ("disarm", "disarm the motors")):
         p = sub.add_parser(name, help=text)

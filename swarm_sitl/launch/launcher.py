@@ -330,29 +330,46 @@ class UpRun:
         return Live(refresh_per_second=4, transient=False)
 
     def _table(self, observer: SwarmObserver):
+        """The live table; above a terminal's height a summary, and the worst rows or the
+        ``--page`` asked for (:mod:`swarm_sitl.common.table_view`)."""
+        import shutil
+
         from rich.table import Table
+
+        from swarm_sitl.common import table_view
         states, lost = observer.states(), observer.lost()
         t_now = self.clock.now() if self.clock else 0.0
         signing = getattr(self.args, "signing", None)
+        rows = [self._row(sysid, states.get(sysid), lost) for sysid in self.sysids]
+        lines = shutil.get_terminal_size((120, 40)).lines if self._live is not None else 10**6
+        view = table_view.select(rows, lines, getattr(self.args, "page", None))   # a log: all
         table = Table(title=f"swarm {self.args.swarm!r} - {self.scenario.name} - t = {t_now:.1f} s "
                             f"(x{self.args.speedup:g}) - router {self.router_endpoint}"
                             + ("" if signing is None else f" - signed, key id {signing.fingerprint}")
                             + ("" if (router := self._exit_of("router")) is None
-                               else f" - router DIED: {router['reason']}"))
+                               else f" - router DIED: {router['reason']}")
+                            + ("" if view.summary is None else f"\n{view.summary}"),
+                      caption=view.note)
         for column in ("sysid", "MAVLink", "pid", "state", "mode", "armed", "x", "y", "z"):
             table.add_column(column, justify="right" if column in ("x", "y", "z") else "left")
-        for sysid in self.sysids:
-            child = self.vehicles.get(sysid)
-            observed = states.get(sysid)
-            exit = self._exit_of(child.name) if child else None
-            status = ((("exited: " if exit["expected"] else "DIED: ") + exit["reason"])
-                      if exit is not None else "lost" if sysid in lost
-                      else "alive" if observed else "starting")
-            row = [str(sysid), self.endpoints.get(sysid, "-"), str(child.pid if child else "-"), status]
-            if observed:
-                s = observed.state
-                row += [s.mode, "yes" if s.armed else "no"] + [f"{c:.2f}" for c in s.position_m]
-            else:
-                row += ["-"] * 5
-            table.add_row(*row)
+        for row in view.rows:
+            table.add_row(*row.cells)
         return table
+
+    #: severity of a vehicle's state in the table: the worst rows are shown first at scale
+    _SEVERITY = {"DIED": 3.0, "lost": 2.0, "starting": 1.0, "exited": 0.5, "alive": 0.0}
+
+    def _row(self, sysid: int, observed, lost):
+        from swarm_sitl.common.table_view import Row
+        child = self.vehicles.get(sysid)
+        exit = self._exit_of(child.name) if child else None
+        state = (("exited" if exit["expected"] else "DIED") if exit is not None
+                 else "lost" if sysid in lost else "alive" if observed else "starting")
+        status = f"{state}: {exit['reason']}" if exit is not None else state
+        cells = [str(sysid), self.endpoints.get(sysid, "-"), str(child.pid if child else "-"), status]
+        if observed:
+            s = observed.state
+            cells += [s.mode, "yes" if s.armed else "no"] + [f"{c:.2f}" for c in s.position_m]
+        else:
+            cells += ["-"] * 5
+        return Row(sysid, state, self._SEVERITY[state], cells)

@@ -22,6 +22,7 @@ from swarm_sitl.bus.config import check_swarm_name
 from swarm_sitl.common.argtypes import (checked, format_host_port, from_validator, host_port_or_none, number,
                                         parse_host_port, port, positive_number)
 from swarm_sitl.common.logs import add_log_level_argument
+from swarm_sitl.common.table_view import add_page_argument
 from swarm_sitl.mavlink.signing import SigningConfig
 from swarm_sitl.mavlink.signing_options import add_signing_arguments, signing_from_args
 
@@ -90,6 +91,7 @@ def add_up_arguments(parser: argparse.ArgumentParser) -> None:
                         help="fork: vehicles are forked from one pre-imported process (start-up "
                              "~0.1 CPU-s each instead of ~0.4); exec: each runs "
                              "'python -m vehicles.process' from scratch (default fork)")
+    add_page_argument(parser)
     parser.add_argument("--ready-timeout", type=positive_number, default=None, metavar="S",
                         help="wall seconds to wait for every child's ready line "
                              "(default 20 + 0.5 per vehicle)")
