@@ -193,6 +193,19 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def pss_mib(pid: int) -> float:
+    """Proportional set size of one process (MiB): pages shared with the fork server and
+    the other vehicles count 1/n, so the sum over the swarm is its real memory."""
+    try:
+        with open(f"/proc/{pid}/smaps_rollup") as f:
+            for line in f:
+                if line.startswith("Pss:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return math.nan
+
+
 def grid_scenario(n: int, path: Path, spacing: float = 4.0) -> Path:
     """N vehicles on a square grid, to a circle around Pd 20 m east of the grid's centre."""
     side = math.ceil(math.sqrt(n))
@@ -235,6 +248,7 @@ def bench_scale(sizes: list[int], seconds: float, bus_auth: str = "usrpwd") -> l
                     watch.step(observer, clock.now())
                     time.sleep(0.02)
                 cpu1, wall1 = {p: cpu_seconds(p) for p in pids}, time.monotonic()
+                pss = [pss_mib(p) for p in pids[:-1]]
                 lags = watch.clock.all_lags()               # shared clock - published swarm time
                 first, last = watch.clock.first_s, watch.clock.last_s   # in the window
         finally:
@@ -260,6 +274,7 @@ def bench_scale(sizes: list[int], seconds: float, bus_auth: str = "usrpwd") -> l
                      "swarm_s_per_wall_s": round(advanced / (wall1 - wall0), 3),
                      "cpu_ms_per_vehicle_swarm_s": round(1e3 * cpu_per_sim_s, 1),
                      "cpu_total_cores": round(sum(cpu), 2), "router_cpu_cores": round(router_cpu, 3),
+                     "pss_mib_per_vehicle_median": round(statistics.median(pss), 1),
                      "loadavg_1min_after": round(os.getloadavg()[0], 1), "window_s": seconds})
         print(json.dumps(rows[-1]), flush=True)
     return rows

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import gc
 import json
 import os
 import select
@@ -148,6 +149,10 @@ def serve(sock: socket.socket) -> int:
     """Preload, then fork vehicles on request until the launcher's end closes."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)      # the launcher stops us by closing
     preload()
+    # Everything imported so far lives as long as the vehicles: out of the collector's
+    # sight, no vehicle's GC pass walks (and so copies on write) the server's objects.
+    gc.collect()
+    gc.freeze()
     sys.stdout.flush()
     sys.stderr.flush()
     _send(sock, {"event": "ready"})
