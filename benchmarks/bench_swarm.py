@@ -239,7 +239,8 @@ def bench_scale(sizes: list[int], seconds: float, bus_auth: str = "usrpwd") -> l
             up = launcher.wait_event("up", 90 + 2 * n)
             pids = [v["pid"] for v in up["vehicles"]] + [up["router_pid"]]
             clock = ScaledClock(1.0, up["epoch"])
-            with launcher.observer(up) as observer:
+            observer = launcher.observer(up).open(timeout_s=60.0)   # a swamped box: be patient
+            with observer:
                 time.sleep(2.0)                             # past start-up transients
                 observer.drain_samples()
                 watch = SwarmWatch(load_scenario(str(scenario)), clock_lag=True)   # from here on
