@@ -45,7 +45,7 @@ from pathlib import Path
 from swarm_sitl.common.lifeline import PARENT_ENV
 from swarm_sitl.launch.children import StartupError
 
-PRELOAD = ("numpy", "vehicles.process", "vehicles.autopilot", "vehicles.recorder",
+PRELOAD = ("numpy", "vehicles.process", "vehicles.autopilot", "vehicles.autopilot.mission", "vehicles.recorder",
            "swarm_sitl.mavlink.endpoint", "swarm_sitl.bus", "swarm_sitl.scenario",
            "swarm_sitl.sim.airframe")
 MAX_MESSAGE = 1 << 16
