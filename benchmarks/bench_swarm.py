@@ -4,7 +4,7 @@
     python benchmarks/bench_swarm.py scale [--sizes 6,20,50] [--seconds 30] [--bus-auth usrpwd|none|both]
     python benchmarks/bench_swarm.py speedup [--speedups 1,10,20,max] [--lockstep] [--deadline 300] [--start-delay 12]
     python benchmarks/bench_swarm.py payload
-    python benchmarks/bench_swarm.py profile [--vehicles 50] [--seconds 20]   (needs py-spy)
+    (where one vehicle's CPU goes: benchmarks/bench_profile.py, needs py-spy)
 
 startup  wall time from starting `swarm-sitl up` to six HEARTBEATs on the GCS port (target <= 3 s).
 scale    real-time factor and CPU per vehicle for N vehicles on a grid (target: 50 at real time
@@ -193,6 +193,19 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def pss_mib(pid: int) -> float:
+    """Proportional set size of one process (MiB): pages shared with the fork server and
+    the other vehicles count 1/n, so the sum over the swarm is its real memory."""
+    try:
+        with open(f"/proc/{pid}/smaps_rollup") as f:
+            for line in f:
+                if line.startswith("Pss:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return math.nan
+
+
 def grid_scenario(n: int, path: Path, spacing: float = 4.0) -> Path:
     """N vehicles on a square grid, to a circle around Pd 20 m east of the grid's centre."""
     side = math.ceil(math.sqrt(n))
@@ -226,7 +239,8 @@ def bench_scale(sizes: list[int], seconds: float, bus_auth: str = "usrpwd") -> l
             up = launcher.wait_event("up", 90 + 2 * n)
             pids = [v["pid"] for v in up["vehicles"]] + [up["router_pid"]]
             clock = ScaledClock(1.0, up["epoch"])
-            with launcher.observer(up) as observer:
+            observer = launcher.observer(up).open(timeout_s=60.0)   # a swamped box: be patient
+            with observer:
                 time.sleep(2.0)                             # past start-up transients
                 observer.drain_samples()
                 watch = SwarmWatch(load_scenario(str(scenario)), clock_lag=True)   # from here on
@@ -235,6 +249,7 @@ def bench_scale(sizes: list[int], seconds: float, bus_auth: str = "usrpwd") -> l
                     watch.step(observer, clock.now())
                     time.sleep(0.02)
                 cpu1, wall1 = {p: cpu_seconds(p) for p in pids}, time.monotonic()
+                pss = [pss_mib(p) for p in pids[:-1]]
                 lags = watch.clock.all_lags()               # shared clock - published swarm time
                 first, last = watch.clock.first_s, watch.clock.last_s   # in the window
         finally:
@@ -260,6 +275,7 @@ def bench_scale(sizes: list[int], seconds: float, bus_auth: str = "usrpwd") -> l
                      "swarm_s_per_wall_s": round(advanced / (wall1 - wall0), 3),
                      "cpu_ms_per_vehicle_swarm_s": round(1e3 * cpu_per_sim_s, 1),
                      "cpu_total_cores": round(sum(cpu), 2), "router_cpu_cores": round(router_cpu, 3),
+                     "pss_mib_per_vehicle_median": round(statistics.median(pss), 1),
                      "loadavg_1min_after": round(os.getloadavg()[0], 1), "window_s": seconds})
         print(json.dumps(rows[-1]), flush=True)
     return rows
@@ -334,7 +350,7 @@ def bench_speedup(speedups: list[str], deadline_s: float, start_delay_s: float,
     return rows
 
 
-# ---------------------------------------------------------------- payload, profile
+# ---------------------------------------------------------------- payload
 
 def bench_payload() -> dict:
     """CPU microseconds of one state's decode / construct / encode (process_time, best of 7)."""
@@ -350,36 +366,6 @@ def bench_payload() -> dict:
         return round(min(timeit.repeat(fn, number=5000, repeat=7, timer=time.process_time)) / 5000 * 1e6, 1)
     return {"payload_bytes": len(data), "decode_us": us(lambda: NeighbourState.decode(data)),
             "construct_us": us(lambda: NeighbourState(**fields)), "encode_us": us(state.encode)}
-
-
-def bench_profile(n: int, seconds: float, warmup: float, out: str) -> dict:
-    """py-spy (pip install py-spy) on vehicle 1 of an n-vehicle grid swarm at 1x."""
-    scenario = "six-agents" if n == 6 else str(
-        grid_scenario(n, Path(tempfile.mkdtemp(prefix="bench-grid-")) / f"grid-{n}.toml"))
-    gcs_port = free_udp_port()
-    sink = UdpSink(gcs_port)
-    launcher = Launcher(scenario, 1.0, gcs_port, "--ready-timeout", str(60 + 2 * n), n=n)
-    try:
-        up = launcher.wait_event("up", 90 + 2 * n)
-        time.sleep(warmup)
-        subprocess.run(["py-spy", "record", "-p", str(up["vehicles"][0]["pid"]), "-d", str(int(seconds)),
-                        "-r", "200", "-f", "raw", "-o", out, "--nonblocking"], check=True, capture_output=True)
-    finally:
-        launcher.stop()
-        sink.close()
-    inclusive: dict[str, int] = {}
-    total = 0
-    for line in Path(out).read_text().splitlines():
-        stack, _, count = line.rpartition(" ")
-        frames = stack.split(";")
-        if any(idle in frames[-1] for idle in ("select (selectors", "Condition.wait", "Event.wait")):
-            continue
-        total += int(count)
-        for frame in set(frames):
-            inclusive[frame] = inclusive.get(frame, 0) + int(count)
-    top = sorted(inclusive.items(), key=lambda kv: -kv[1])
-    return {"vehicles": n, "busy_samples": total, "raw": out,
-            "inclusive_pct": {f: round(100 * c / total, 1) for f, c in top[:40] if c < 0.9 * total}}
 
 
 def main() -> int:
@@ -402,11 +388,6 @@ def main() -> int:
     p.add_argument("--start-delay", type=float, default=12.0,
                    help="wall seconds from launch to swarm time 0, so every speedup starts alike")
     sub.add_parser("payload")
-    p = sub.add_parser("profile")
-    p.add_argument("--vehicles", type=int, default=50)
-    p.add_argument("--seconds", type=float, default=20.0)
-    p.add_argument("--warmup", type=float, default=10.0)
-    p.add_argument("--out", default="/tmp/bench-swarm-profile.txt")
     args = parser.parse_args()
     print(json.dumps({"loadavg_1_5_15": os.getloadavg(), "cpus": os.cpu_count(),
                       "date_utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime())}), flush=True)
@@ -415,8 +396,6 @@ def main() -> int:
             print(json.dumps(row))
     elif args.what == "payload":
         print(json.dumps(bench_payload()))
-    elif args.what == "profile":
-        print(json.dumps(bench_profile(args.vehicles, args.seconds, args.warmup, args.out), indent=1))
     elif args.what == "scale":
         bench_scale([int(x) for x in args.sizes.split(",")], args.seconds, args.bus_auth)
     else:
