@@ -1,9 +1,8 @@
 """NeighbourBus: one vehicle's view of its neighbours over Zenoh (docs/architecture.md).
 
 Threads and the event loop:
-- ``zenoh.open`` can block (a TCP connect to an unreachable router waits for its timeout),
-  so a supervisor thread opens the session, retrying with exponential backoff, and declares
-  everything on it. The event loop never waits on Zenoh: it publishes with a non-blocking
+- A supervisor thread opens the session (:mod:`swarm_sitl.bus.session`: backoff, router
+  link watch) and declares everything on it. The event loop never waits on Zenoh: it publishes with a non-blocking
   ``put`` (congestion control "drop") and drains a :class:`zenoh.handlers.RingChannel` with
   ``try_recv()`` on each tick. A vehicle whose router is unreachable keeps flying alone.
 - Once open, Zenoh reconnects a client to its router and re-announces tokens and subscriptions.
@@ -42,7 +41,8 @@ import zenoh
 from swarm_sitl.common.clock import Clock, wall_now
 from .config import alive_key, check_endpoint, check_swarm_name, fault_key, session_config, state_key
 from .credentials import ClientAuth
-from .intake import MAX_SOURCES, Intake, alive_sysid, limit_receive, source_ring
+from .intake import MAX_SOURCES, Intake, alive_sysid, source_ring
+from .session import RETRY_INITIAL_S, RETRY_MAX_S, SupervisedSession, undeclare_quietly
 from .payload import FaultReport, NeighbourState
 
 log = logging.getLogger(__name__)
@@ -51,9 +51,6 @@ RING_SIZE = 256          # states buffered between two ticks without a roster (l
 FAULT_RING = 64         # fault reports buffered between two drains
 LIVELINESS_BACKLOG = 1024  # liveliness events waiting for the loop; beyond: dropped, counted
 MAX_AGE_S = 2.0          # swarm seconds after which a neighbour's last state is not "fresh"
-RETRY_INITIAL_S = 0.2    # first backoff after a failed zenoh.open (wall seconds)
-RETRY_MAX_S = 2.0        # backoff cap (wall seconds)
-LINK_POLL_S = 0.25       # how often the supervisor re-reads whether a router is connected
 
 
 @dataclass(frozen=True)
@@ -77,7 +74,7 @@ class _Declared:
     state_subscribers: list
 
 
-class NeighbourBus:
+class NeighbourBus(SupervisedSession):
     """State exchange with the other vehicles of swarm ``swarm`` (async context manager).
 
     ``router`` is a Zenoh locator (``tcp/127.0.0.1:7447``) or None for a vehicle flying
@@ -101,15 +98,10 @@ class NeighbourBus:
         self._max_age_s = float(max_age_s)
         self._ring_size = int(ring_size)
         extra = {} if lease_ms is None else {"lease_ms": lease_ms}
-        self._config_kwargs = dict(connect=(self.router,), auth=auth, **extra) if self.router else None
-        self._retry = (float(retry_initial_s), float(retry_max_s))
+        self._init_session(dict(connect=(self.router,), auth=auth, **extra) if self.router else None,
+                           (float(retry_initial_s), float(retry_max_s)))
         self._loop: asyncio.AbstractEventLoop | None = None
-        self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-        self._declared: _Declared | None = None
         self._watched: frozenset[int] | None = None      # None = all-to-all
-        self._router_linked = False
         self._heard: dict[int, Heard] = {}
         self._alive: set[int] = set()
         self._lost: set[int] = set()
@@ -127,30 +119,13 @@ class NeighbourBus:
     # -- lifecycle -------------------------------------------------------------------------
     async def __aenter__(self) -> "NeighbourBus":
         self._loop = asyncio.get_running_loop()
-        if self._config_kwargs is not None:
-            self._thread = threading.Thread(target=self._supervise, daemon=True,
-                                            name=f"bus-{self.swarm}-{self.sysid}")
-            self._thread.start()
+        self._start_supervisor(f"bus-{self.swarm}-{self.sysid}")
         return self
 
     async def __aexit__(self, *exc: object) -> None:
         self.close()
 
-    def close(self) -> None:
-        """Stop retrying and close the session (idempotent, never raises)."""
-        self._stop.set()
-        with self._lock:
-            declared, self._declared = self._declared, None
-            self._router_linked = False
-        if declared is not None:
-            _close_quietly(declared.session)
-
     # -- what the vehicle loop calls each tick ---------------------------------------------
-    @property
-    def connected(self) -> bool:
-        """True while a session is open and linked to a router."""
-        return self._declared is not None and self._router_linked
-
     def publish(self, state: NeighbourState) -> bool:
         """Send our state (non-blocking; dropped, and counted, while not connected)."""
         return self._put("state_publisher", state.encode())
@@ -202,7 +177,7 @@ class NeighbourBus:
             declared = self._declared
             if declared is not None:
                 for sub in declared.state_subscribers:
-                    _undeclare_quietly(sub)
+                    undeclare_quietly(sub)
                 declared.state_subscribers = self._declare_state_subscribers(declared.session)
         if watched is not None:
             for sid in set(self._heard) - watched:
@@ -234,20 +209,6 @@ class NeighbourBus:
         return taken
 
     # -- internals -------------------------------------------------------------------------
-    def _put(self, which: str, payload: bytes) -> bool:
-        declared = self._declared
-        if declared is None:
-            self.stats["unsent"] += 1
-            return False
-        try:
-            getattr(declared, which).put(payload)
-        except Exception as exc:                        # session closing under us
-            self.stats["publish_errors"] += 1
-            self.stats["last_error"] = f"publish: {exc}"
-            return False
-        self.stats["published"] += 1
-        return True
-
     def _wildcard(self) -> bool:
         return self._watched is None and self._intake.roster is None
 
@@ -349,52 +310,4 @@ class NeighbourBus:
                 fault_key(self.swarm), zenoh.handlers.RingChannel(FAULT_RING)),
             state_subscribers=state_subscribers,
         )
-
-    def _supervise(self) -> None:
-        """Supervisor thread: open (with backoff), declare, then watch the router link."""
-        backoff = self._retry[0]
-        while not self._stop.is_set():
-            self.stats["connect_attempts"] += 1
-            session = None
-            try:
-                session = zenoh.open(limit_receive(session_config("client", **self._config_kwargs)))
-                declared = self._declare(session)
-            except Exception as exc:
-                if session is not None:
-                    _close_quietly(session)
-                self.stats["connect_failures"] += 1
-                self.stats["last_error"] = f"connect {self.router}: {exc}".splitlines()[0]
-                self._stop.wait(backoff)
-                backoff = min(2.0 * backoff, self._retry[1])
-                continue
-            with self._lock:
-                if self._stop.is_set():
-                    _close_quietly(session)
-                    return
-                self._declared = declared
-                self._router_linked = True
-            break
-        while not self._stop.wait(LINK_POLL_S):
-            declared = self._declared
-            if declared is None:
-                return
-            try:
-                linked = any(True for _ in declared.session.info.routers_zid())
-            except Exception:
-                linked = False
-            self._router_linked = linked
-
-
-def _close_quietly(session: zenoh.Session) -> None:
-    try:
-        session.close()
-    except Exception as exc:                             # already closed
-        log.debug("session close: %s", exc)
-
-
-def _undeclare_quietly(entity: object) -> None:
-    try:
-        entity.undeclare()
-    except Exception as exc:
-        log.debug("undeclare: %s", exc)
 
