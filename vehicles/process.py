@@ -272,10 +272,12 @@ async def run_vehicle(cfg: Config, *, stdout=None) -> int:
         bus = None
         if cfg.router is not None:
             from swarm_sitl.bus import NeighbourBus
+            from vehicles.bus_link import radio_for
             roster = None if cfg.scenario is None else [v.sysid for v in cfg.scenario.vehicles]
+            link, control, truth = radio_for(cfg.scenario, autopilot, args.seed)
             bus = await stack.enter_async_context(
                 NeighbourBus(args.swarm, args.sysid, cfg.router, clock, roster=roster,
-                             auth=args.bus_auth))
+                             auth=args.bus_auth, link=link, truth=truth, on_control=control))
             stack.callback(lambda: cfg.stats.update(bus=bus_stats(bus)))
 
         async def announce_ready() -> None:
@@ -298,7 +300,7 @@ async def run_vehicle(cfg: Config, *, stdout=None) -> int:
                 tg.create_task(physics.run(), name="physics")
                 tg.create_task(endpoint.run(), name="mavlink")
                 if bus is not None:
-                    tg.create_task(bus_loop(bus, autopilot, clock, args.bus_rate), name="bus")
+                    tg.create_task(bus_loop(bus, autopilot, clock, args.bus_rate, control), name="bus")
                 tg.create_task(announce_ready(), name="ready")
                 tg.create_task(wait_for_stop(), name="stop")
         except* _Stop:

@@ -95,6 +95,18 @@ def fault_key(swarm: str, sysid: int | str = "*") -> str:
     return f"swarm/{swarm}/vehicle/{sysid}/fault"
 
 
+def vehicle_key(swarm: str, sysid: int | str, channel: str) -> str:
+    """``swarm/<swarm>/vehicle/<sysid>/<channel>``: what vehicle ``sysid`` alone may put
+    (channels ``state``, ``fault``, ``truth``, ``network``)."""
+    return f"swarm/{swarm}/vehicle/{sysid}/{channel}"
+
+
+def control_key(swarm: str) -> str:
+    """The live network control key (:mod:`swarm_sitl.bus.network_control`); only the
+    ground station's user ``gcs`` may put on it."""
+    return f"swarm/{swarm}/control/network"
+
+
 def alive_key(swarm: str, sysid: int | str = "*") -> str:
     return f"swarm/{swarm}/alive/{sysid}"
 

@@ -11,8 +11,10 @@ Zenoh's own machinery, nothing home-made:
 - authorisation: Zenoh's access control (``access_control``: rules, subjects by username,
   policies), default deny. Roles come from the username: ``vehicle-<N>`` may publish
   (``put``) only under ``swarm/<name>/vehicle/<N>/**`` and declare only the liveliness
-  token ``swarm/<name>/alive/<N>``; every other user of the dictionary (the launcher's
-  ``observer``, a ``reader`` for other tools) may only subscribe. Everyone may read the
+  token ``swarm/<name>/alive/<N>``; the ground station's ``gcs`` may also put the live
+  network control ``swarm/<name>/control/**`` (``swarm-gcs network``,
+  :mod:`swarm_sitl.bus.network_control`); every other user of the dictionary (the
+  launcher's ``observer``, a ``reader`` for other tools) may only subscribe. Everyone may read the
   whole swarm; nobody may touch keys outside ``swarm/<name>/``.
 
 Files: a client's credentials file is the single line ``user:password`` (the same form as a
@@ -37,7 +39,8 @@ from pathlib import Path
 from swarm_sitl.common import argtypes
 
 VEHICLE_PREFIX = "vehicle-"
-DEFAULT_READERS = ("observer", "reader")
+GCS_USER = "gcs"            # may also put the live network control
+DEFAULT_READERS = ("observer", "reader", GCS_USER)
 USERS_FILE = "bus-users"
 _USER = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
 _PASSWORD = re.compile(r"^[!-9;-~]{16,256}$")       # printable ASCII, no ':' nor space
@@ -146,6 +149,11 @@ def access_control(swarm: str, users: list[str]) -> dict:
     ]
     subjects = [{"id": "members", "usernames": list(users)}]
     policies = [{"id": "members", "rules": ["read", "deliver"], "subjects": ["members"]}]
+    if GCS_USER in users:
+        rules.append({"id": "control", "permission": "allow", "flows": ["ingress"],
+                      "messages": ["put"], "key_exprs": [f"{root}/control/**"]})
+        subjects.append({"id": GCS_USER, "usernames": [GCS_USER]})
+        policies.append({"id": GCS_USER, "rules": ["control"], "subjects": [GCS_USER]})
     for user in users:
         sysid = user_sysid(user)
         if sysid is None:

@@ -39,16 +39,20 @@ from typing import Callable, Iterable
 import zenoh
 
 from swarm_sitl.common.clock import Clock, wall_now
-from .config import alive_key, check_endpoint, check_swarm_name, fault_key, session_config, state_key
+from .config import (alive_key, check_endpoint, check_swarm_name, control_key, fault_key, state_key,
+                     vehicle_key)
 from .credentials import ClientAuth
 from .intake import MAX_SOURCES, Intake, alive_sysid, source_ring
 from .session import RETRY_INITIAL_S, RETRY_MAX_S, SupervisedSession, undeclare_quietly
+from .link_layer import LinkLayer
 from .payload import FaultReport, NeighbourState
+from .truth import TRUTH_RING, TruthTable
 
 log = logging.getLogger(__name__)
 
 RING_SIZE = 256          # states buffered between two ticks without a roster (latest kept)
 FAULT_RING = 64         # fault reports buffered between two drains
+CONTROL_RING = 4        # network control messages buffered between two drains (latest win)
 LIVELINESS_BACKLOG = 1024  # liveliness events waiting for the loop; beyond: dropped, counted
 MAX_AGE_S = 2.0          # swarm seconds after which a neighbour's last state is not "fresh"
 
@@ -72,6 +76,8 @@ class _Declared:
     alive_subscriber: zenoh.Subscriber
     fault_subscriber: zenoh.Subscriber      # a RingChannel of FAULT_RING
     state_subscribers: list
+    extra_publishers: dict                  # "truth", "network" -> zenoh.Publisher
+    extra_subscribers: list                 # (subscriber, accept, most) of truth and control
 
 
 class NeighbourBus(SupervisedSession):
@@ -82,13 +88,19 @@ class NeighbourBus(SupervisedSession):
     refuse states from the future or the far past. ``roster``: the sysids of the swarm
     (the scenario's vehicles); None keeps any sysid, at most ``MAX_SOURCES``.
     ``auth``: this vehicle's bus credentials (None: an open router).
+    ``link``: the receiver-side link model (:mod:`swarm_sitl.bus.link_layer`; None or a
+    perfect one: every accepted sample is kept at once). ``truth``: also publish and hear
+    the truth channel (:mod:`swarm_sitl.bus.truth`; for the proximity sensor).
+    ``on_control``: called with each payload on the network control key (the vehicle's
+    :class:`~swarm_sitl.bus.network_control.ControlReceiver`); None: not subscribed.
     """
 
     def __init__(self, swarm: str, sysid: int, router: str | None, clock: Clock, *,
                  max_age_s: float = MAX_AGE_S, ring_size: int = RING_SIZE,
                  lease_ms: int | None = None, retry_initial_s: float = RETRY_INITIAL_S,
                  retry_max_s: float = RETRY_MAX_S, roster: Iterable[int] | None = None,
-                 auth: ClientAuth | None = None) -> None:
+                 auth: ClientAuth | None = None, link: LinkLayer | None = None,
+                 truth: bool = False, on_control: Callable[[bytes], None] | None = None) -> None:
         self.swarm = check_swarm_name(swarm)
         if isinstance(sysid, bool) or not isinstance(sysid, int) or sysid < 1:
             raise ValueError(f"sysid must be an integer >= 1, got {sysid!r}")
@@ -115,6 +127,10 @@ class NeighbourBus(SupervisedSession):
         self._intake = Intake(self.swarm, f"vehicle {sysid}", self.stats, own=sysid,
                               roster=roster, wall=lambda: wall_now(clock), logger=log)
         self._pending, self._pending_lock = 0, threading.Lock()   # liveliness events handed over
+        self.link = link
+        self._truth = TruthTable(self._intake, self._max_age_s) if truth else None
+        self.has_truth = truth            # publishes and hears the truth channel
+        self._on_control = on_control
 
     # -- lifecycle -------------------------------------------------------------------------
     async def __aenter__(self) -> "NeighbourBus":
@@ -133,12 +149,28 @@ class NeighbourBus(SupervisedSession):
     def publish_fault(self, report: FaultReport) -> bool:
         return self._put("fault_publisher", report.encode())
 
+    def publish_extra(self, channel: str, payload: bytes) -> bool:
+        """Send on our ``truth`` or ``network`` key (declared only when asked for)."""
+        declared = self._declared
+        if declared is None or channel not in declared.extra_publishers:
+            self.stats["unsent"] += 1
+            return False
+        return self._put(channel, payload)
+
     def neighbours(self) -> dict[int, NeighbourState]:
         """Fresh states of the other live vehicles, by sysid (drains the ring first)."""
         self.poll()
         now = self._clock.now()
+        lost = self.lost()
         return {sid: h.state for sid, h in self._heard.items()
-                if sid not in self._lost and now - h.received_s <= self._max_age_s}
+                if sid not in lost and now - h.received_s <= self._max_age_s}
+
+    def truth(self) -> dict[int, tuple[float, float, float, float]]:
+        """The emulator's ground truth, not a radio: sysid -> (x, y, z, time_s) of every
+        other vehicle's latest TRUE position (ENU m, swarm s), fresh within the bus's
+        freshness; empty unless built with ``truth=True``. The link model never sees it."""
+        self.poll()
+        return {} if self._truth is None else self._truth.positions(self._clock.now())
 
     def heard(self) -> dict[int, Heard]:
         """Every neighbour's latest state with its receive time, fresh or not."""
@@ -150,8 +182,14 @@ class NeighbourBus(SupervisedSession):
 
         While our own link to the router is down every neighbour we knew is reported lost
         (we cannot hear them any more); :attr:`connected` tells the two cases apart.
+        With a link model, also the vehicles it has kept silent for its lease
+        (:meth:`LinkLayer.silent`): lost to this vehicle until heard again.
         """
-        return set(self._lost)
+        link = self.link
+        if link is None or link.bypass:
+            return set(self._lost)
+        now = self._clock.now()
+        return self._lost | link.silent({s: h.received_s for s, h in self._heard.items()}, now)
 
     def alive(self) -> set[int]:
         """Vehicles whose liveliness token is present (ourselves excluded)."""
@@ -195,7 +233,8 @@ class NeighbourBus(SupervisedSession):
         now = self._clock.now()
         ring = self._ring_size if self._wildcard() else self._source_ring()
         for sub, accept, most in [*((s, self._accept, ring) for s in declared.state_subscribers),
-                                  (declared.fault_subscriber, self._on_fault, FAULT_RING)]:
+                                  (declared.fault_subscriber, self._on_fault, FAULT_RING),
+                                  *declared.extra_subscribers]:
             for _ in range(most):
                 try:
                     sample = sub.try_recv()
@@ -206,6 +245,13 @@ class NeighbourBus(SupervisedSession):
                     break
                 taken += 1
                 accept(key, payload, now)
+        link = self.link
+        if link is not None and not link.bypass:
+            for item in link.release(now):
+                if isinstance(item, NeighbourState):
+                    self._keep(item, state_key(self.swarm, item.sysid), now)
+                else:
+                    self._keep_fault(item)
         return taken
 
     # -- internals -------------------------------------------------------------------------
@@ -220,6 +266,13 @@ class NeighbourBus(SupervisedSession):
         state = self._intake.state(key, payload, now)
         if state is None:
             return
+        link = self.link
+        if link is not None and not link.bypass and link.offer(state, now) is None:
+            return                                      # lost, or waiting in its queue
+        self._keep(state, key, now)
+
+    def _keep(self, state: NeighbourState, key: str, now: float) -> None:
+        """A state delivered: the newest per sysid is kept, the table bounded."""
         previous = self._heard.get(state.sysid)
         if previous is not None and state.time_s < previous.state.time_s:
             self._intake.drop("out-of-order", key, f"time_s {state.time_s:.3f} < {previous.state.time_s:.3f}")
@@ -255,6 +308,12 @@ class NeighbourBus(SupervisedSession):
     def _on_fault(self, key: str, payload: bytes, now: float) -> None:
         """One fault sample: accepted only from the vehicle it names (intake: key-mismatch)."""
         report = self._intake.fault(key, payload, now)
+        link = self.link
+        if report is not None and link is not None and not link.bypass:
+            report = link.offer(report, now)
+        self._keep_fault(report)
+
+    def _keep_fault(self, report: FaultReport | None) -> None:
         if report is not None and len(self._faults) < FAULT_RING:
             self.stats["faults_received"] += 1
             self._faults.append(report)
@@ -309,5 +368,26 @@ class NeighbourBus(SupervisedSession):
             fault_subscriber=session.declare_subscriber(
                 fault_key(self.swarm), zenoh.handlers.RingChannel(FAULT_RING)),
             state_subscribers=state_subscribers,
+            extra_publishers={channel: session.declare_publisher(
+                vehicle_key(self.swarm, self.sysid, channel),
+                congestion_control=zenoh.CongestionControl.DROP) for channel, wanted in
+                (("truth", self._truth is not None), ("network", self._on_control is not None))
+                if wanted},
+            extra_subscribers=_declare_extra_subscribers(session, self.swarm, self._truth,
+                                                         self._on_control),
         )
 
+
+def _declare_extra_subscribers(session: zenoh.Session, swarm: str, truth: TruthTable | None,
+                               on_control: Callable[[bytes], None] | None) -> list:
+    """(subscriber, accept, most) of the truth channel and the network control, if wanted."""
+    out = []
+    if truth is not None:
+        out.append((session.declare_subscriber(vehicle_key(swarm, "*", "truth"),
+                                               zenoh.handlers.RingChannel(TRUTH_RING)),
+                    truth.take, TRUTH_RING))
+    if on_control is not None:
+        out.append((session.declare_subscriber(control_key(swarm),
+                                               zenoh.handlers.RingChannel(CONTROL_RING)),
+                    lambda key, payload, now: on_control(payload), CONTROL_RING))
+    return out

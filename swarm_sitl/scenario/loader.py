@@ -160,7 +160,9 @@ def scenario_from_dict(data: dict, *, source: str = "<dict>", default_name: str 
     vehicles = _vehicles(data.get("vehicles"), errs)
     formation = _formation(_table(data, "formation", errs, required=True), len(vehicles), errs)
     obstacles = _obstacles(data.get("obstacles", []), errs)
-    link = network_keys.network(_table(data, "network", errs, required=False), errs)
+    network_table = _table(data, "network", errs, required=False)
+    link = network_keys.network(network_table, errs)
+    lease_s = network_keys.lease(network_table, errs)
     sensors = network_keys.sensors(_table(data, "sensors", errs, required=False), errs)
     faults, link_faults = _faults(data.get("faults", []), len(vehicles), duration_s, link, errs)
 
@@ -171,7 +173,8 @@ def scenario_from_dict(data: dict, *, source: str = "<dict>", default_name: str 
         raise ScenarioError(source, errs)
     return Scenario(name=name, formation=formation, planner=planner, vehicles=vehicles,
                     obstacles=obstacles, faults=faults, duration_s=float(duration_s),
-                    network=network_keys.network_spec(link, link_faults), sensors=sensors,
+                    network=network_keys.network_spec(link, link_faults, lease_s),
+                    sensors=sensors,
                     description=description, source=source)
 
 

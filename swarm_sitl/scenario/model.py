@@ -23,6 +23,9 @@ FAULT_KINDS = VEHICLE_FAULT_KINDS + LINK_KINDS
 #: Kinds after which K(t) (eq. 5.1) drops the vehicle for good.
 LOSS_KINDS = ("agent-loss", "process-kill")
 MOTOR_COUNT = 6
+#: ``[network] lease_s``: default (the bus's freshness, swarm s) and range.
+LEASE_S = 2.0
+LEASE_RANGE_S = (0.1, 60.0)
 
 
 class ScenarioError(ValueError):
@@ -69,6 +72,7 @@ class NetworkSpec:
     """
     link: LinkParams = PERFECT
     faults: tuple[NetworkFault, ...] = ()
+    lease_s: float = LEASE_S       # swarm s unheard through the model before K(t) drops one
 
     @property
     def perfect(self) -> bool:

@@ -13,6 +13,10 @@ optional; the link model and its equations: :mod:`swarm_sitl.sim.radio`.
                             distance to 50 % at ``range_m``.
     ``rate_hz``             number 0.1..1e6: samples a second a receiver takes from one
                             sender; default no limit.
+    ``lease_s``             number 0.1..60, s: a neighbour not heard through the link
+                            model for this long is dropped from K(t) (eq. 5.1) by the
+                            vehicle that does not hear it, and rejoins when heard again;
+                            default 2 (the bus's freshness). Unused with perfect links.
 
 ``[sensors]`` (optional; absent = every vehicle knows its true position)
     ``gnss_noise_m``        number 0..100, m: white noise of a fix, 1 sigma per horizontal axis.
@@ -40,7 +44,7 @@ import math
 
 from swarm_sitl.scenario import bounds as B
 from swarm_sitl.scenario.bounds import is_number, number, unknown_keys
-from swarm_sitl.scenario.model import NetworkSpec, SensorsSpec
+from swarm_sitl.scenario.model import LEASE_RANGE_S, LEASE_S, NetworkSpec, SensorsSpec
 from swarm_sitl.sim.radio import PARAM_NAMES, PERFECT, RANGES, LinkParams, NetworkFault
 
 SENSOR_RANGES: dict[str, tuple[float, float]] = {
@@ -74,9 +78,17 @@ def _link_values(table: dict, prefix: str, base: LinkParams, errs: list[str]) ->
 
 
 def network(table: dict, errs: list[str]) -> LinkParams:
-    """``[network]`` -> the base link."""
-    unknown_keys(table, PARAM_NAMES, "network.", errs)
+    """``[network]`` -> the base link (``lease_s``: :func:`lease`)."""
+    unknown_keys(table, PARAM_NAMES + ("lease_s",), "network.", errs)
     return _link_values(table, "network.", PERFECT, errs)
+
+
+def lease(table: dict, errs: list[str]) -> float:
+    """``[network] lease_s`` (default ``LEASE_S``)."""
+    if "lease_s" not in table:
+        return LEASE_S
+    value = number(table["lease_s"], "network.lease_s", errs, *LEASE_RANGE_S, unit=" s")
+    return LEASE_S if math.isnan(value) else value
 
 
 def sensors(table: dict, errs: list[str]) -> SensorsSpec:
@@ -162,5 +174,6 @@ def network_fault(table: dict, key: str, kind: str, at_s: float, n: int, duratio
     return fault if len(errs) == before and fault else None
 
 
-def network_spec(link: LinkParams, faults) -> NetworkSpec:
-    return NetworkSpec(link=link, faults=tuple(sorted(faults, key=lambda f: f.at_s)))
+def network_spec(link: LinkParams, faults, lease_s: float = LEASE_S) -> NetworkSpec:
+    return NetworkSpec(link=link, faults=tuple(sorted(faults, key=lambda f: f.at_s)),
+                       lease_s=lease_s)

@@ -71,14 +71,26 @@ def test_the_acl_denies_by_default_and_lets_vehicle_n_publish_as_n_only():
     json.dumps(acl)                                        # goes into Zenoh as JSON
 
 
+def test_only_the_gcs_user_may_put_the_network_control():
+    acl = access_control("s1", ["vehicle-3", "observer", "gcs"])
+    puts = {r["id"]: r["key_exprs"] for r in acl["rules"]
+            if "put" in r["messages"] and "ingress" in r["flows"]}
+    assert puts == {"control": ["swarm/s1/control/**"], "publish-3": ["swarm/s1/vehicle/3/**"]}
+    policies = {p["id"]: (p["rules"], p["subjects"]) for p in acl["policies"]}
+    assert policies["gcs"] == (["control"], ["gcs"])
+    assert "control" not in policies["vehicle-3"][0]
+    no_gcs = access_control("s1", ["vehicle-3", "observer"])
+    assert all(r["id"] != "control" for r in no_gcs["rules"])
+
+
 def test_swarm_credentials_are_fresh_private_files(tmp_path):
     made = SwarmCredentials.create(tmp_path / "c", range(1, 4))
     assert stat.S_IMODE(made.directory.stat().st_mode) == 0o700
     files = [made.users_file, *made.vehicles.values(), *made.readers.values()]
     assert all(stat.S_IMODE(f.stat().st_mode) == 0o600 for f in files)
     clients = [ClientAuth.from_file(f) for f in [*made.vehicles.values(), *made.readers.values()]]
-    assert [c.user for c in clients] == ["vehicle-1", "vehicle-2", "vehicle-3", "observer", "reader"]
-    assert len({c.password for c in clients}) == 5
+    assert [c.user for c in clients] == ["vehicle-1", "vehicle-2", "vehicle-3", "observer", "reader", "gcs"]
+    assert len({c.password for c in clients}) == len(clients)
     assert read_usernames(made.users_file) == [c.user for c in clients]
     again = SwarmCredentials.create(tmp_path / "d", [1])
     assert ClientAuth.from_file(again.vehicles[1]).password != clients[0].password
@@ -106,7 +118,8 @@ def test_the_users_file_is_checked_line_by_line(tmp_path):
 def test_the_generator_writes_compose_secrets(tmp_path, capsys):
     assert main([str(tmp_path / "s"), "--vehicles", "2"]) == 0
     assert sorted(p.name for p in (tmp_path / "s").iterdir()) == [
-        "bus-users", "observer.cred", "reader.cred", "vehicle-1.cred", "vehicle-2.cred"]
+        "bus-users", "gcs.cred", "observer.cred", "reader.cred", "vehicle-1.cred",
+        "vehicle-2.cred"]
     assert main([str(tmp_path / "s"), "--vehicles", "2"]) == 2       # no silent overwrite
     assert "--force" in capsys.readouterr().err
     assert main([str(tmp_path / "s"), "--vehicles", "2", "--force"]) == 0

@@ -51,6 +51,8 @@ proximity_range_m = 6.0
     assert s.sensors.gnss_noise_m == 0.5 and s.sensors.gnss_rate_hz == 5.0
     assert s.sensors.proximity_range_m == 6.0 and not s.sensors.exact_position
     assert s.network.model(seed=3).seed == 3
+    assert s.network.lease_s == 2.0
+    assert load("[network]\nloss = 0.1\nlease_s = 3.5\n").network.lease_s == 3.5
 
 
 def test_network_faults_go_to_the_network_and_vehicle_faults_stay():
@@ -93,6 +95,8 @@ motor = 2
     ("[network]\nrange_m = 0\n", "network.range_m: expected a number"),
     ("[sensors]\ngnss_noise_m = -1\n", "sensors.gnss_noise_m: expected a number 0..100 m"),
     ("[sensors]\ngnss_rate_hz = 0\n", "sensors.gnss_rate_hz"),
+    ("[network]\nlease_s = 0\n", "network.lease_s: expected a number 0.1..60"),
+    ('[network]\nlease_s = "2"\n', "network.lease_s"),
     ('[[faults]]\nkind = "partition"\nat_s = 1.0\ngroups = [[1, 2], [2, 3]]\n',
      "faults[1].groups: sysid 2 is in two groups"),
     ('[[faults]]\nkind = "partition"\nat_s = 1.0\ngroups = [[1, 2]]\n', "faults[1].groups: expected two or more"),
