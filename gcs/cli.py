@@ -314,6 +314,9 @@ def main(argv: list[str] | None = None) -> int:
             return _run_plot(args)
         if args.command == "web":
             return _run_web(args)
+        if args.command == "network":
+            from gcs.network import run_network
+            return run_network(args)
         return _run_command(args)
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)

@@ -16,6 +16,9 @@ Usage (global options go before the subcommand)::
       plot FILE --out DIR [--rendezvous X,Y] [--radius R] [--scenario S] [...]
       web [--port P | --listen HOST:PORT] [--scenario S] [--replay FILE] [--rate HZ]
                                           the live web view (or a replay), gcs.web
+      network [--router R] [--swarm N] [--bus-credentials FILE] show [--json] [--sync]
+              | set [--loss P] [--latency S] [--jitter S] [--range M] [--rate HZ]
+              | partition 1,2,3 4,5,6 | heal      the radio, live, over the bus (gcs.network)
 
 ``--listen`` defaults to 0.0.0.0:14550 (``udpin``), the address every vehicle streams to.
 ``--timeout`` (default 3 s) is how long to wait to hear the vehicle(s) a command needs;
@@ -180,6 +183,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dpi", type=checked(integer, lambda v: 20 <= v <= 600, "dpi must be 20..600"),
                    default=110, help="resolution of the PNGs (default 110)")
     _add_web(sub)
+    from gcs.network import add_network_parser
+    add_network_parser(sub)
     return parser
 
 

@@ -155,7 +155,7 @@ class NeighbourBus(SupervisedSession):
         if declared is None or channel not in declared.extra_publishers:
             self.stats["unsent"] += 1
             return False
-        return self._put(channel, payload)
+        return self._put(channel, payload, declared.extra_publishers[channel])
 
     def neighbours(self) -> dict[int, NeighbourState]:
         """Fresh states of the other live vehicles, by sysid (drains the ring first)."""

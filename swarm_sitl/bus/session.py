@@ -65,13 +65,14 @@ class SupervisedSession:
         """True while a session is open and linked to a router."""
         return self._declared is not None and self._router_linked
 
-    def _put(self, which: str, payload: bytes) -> bool:
+    def _put(self, which: str, payload: bytes, publisher=None) -> bool:
+        """Put on ``declared.<which>`` (or on ``publisher``, one of the declared ones)."""
         declared = self._declared
         if declared is None:
             self.stats["unsent"] += 1
             return False
         try:
-            getattr(declared, which).put(payload)
+            (publisher or getattr(declared, which)).put(payload)
         except Exception as exc:                        # session closing under us
             self.stats["publish_errors"] += 1
             self.stats["last_error"] = f"publish: {exc}"
