@@ -38,7 +38,9 @@ vehicle); ``vehicles``: a list, by sysid, of objects with
 * ``motor_failure_flags`` six ints (ESC_INFO.failure_flags, ESC_FAILURE_FLAGS bits), or null;
   ``motor_faults`` list of {``motor`` 1..6, ``flags`` [names, e.g. "GENERIC"]} for the
   motors whose flags are non-zero (empty when healthy or unknown);
-* ``neighbours`` int or null (see :data:`NEIGHBOUR_VALUE_NAMES`);
+* ``neighbours`` int or null (see :data:`NEIGHBOUR_VALUE_NAMES`); ``neighbour_age_s``
+  (added later: present, not required) the age in swarm s of the oldest neighbour state
+  the vehicle plans with (NAMED_VALUE_FLOAT "NBR_AGE"), or null (none, or not reported);
 * ``link`` {``received``, ``lost``, ``loss_pct``, ``recent_loss_pct``}: packet loss from
   MAVLink sequence numbers summed over the sysid's components (recent = last 10 s);
 * ``vehicle_time_s`` the vehicle's own clock (``time_boot_ms`` of its latest position or
@@ -60,10 +62,12 @@ import time
 from gcs import swarm_frame as sf
 from gcs.dialect import enum_names, mavlink
 from gcs.vehicle_table import VehicleRecord
+# The JSON Schema lives in gcs.status_schema (re-exported: callers import it from here).
+from gcs.status_schema import (MOTORS, REQUIRED_VEHICLE_FIELDS, SCHEMA_ID,  # noqa: F401
+                               STATUS_SCHEMA, VEHICLE_FIELDS)
 from gcs.modes import autopilot_name, decode_mode, is_armed, swarm_mode
 from swarm_sitl.common.frames import DEFAULT_ORIGIN
 
-SCHEMA_ID = "swarm-gcs/status/1"
 FRAME_TEXT = ("swarm frame: x east, y north, alt up (m), origin scenario (0,0) on the ground; "
               "from GLOBAL_POSITION_INT around the swarm origin (local messages shifted by "
               "each vehicle's home from HOME_POSITION)")
@@ -71,7 +75,8 @@ FRAME_TEXT = ("swarm frame: x east, y north, alt up (m), origin scenario (0,0) o
 STALE_AFTER_S = 3.0
 #: NAMED_VALUE_INT names a vehicle may use to report its current neighbour count.
 NEIGHBOUR_VALUE_NAMES = ("NEIGHBRS", "NEIGHBOURS", "NBRS")
-MOTORS = 6
+#: NAMED_VALUE_FLOAT name of the age of the oldest neighbour state (swarm s; NaN: none).
+NEIGHBOUR_AGE_NAME = "NBR_AGE"
 
 #: ESC_FAILURE_FLAGS bit -> name without prefix ("OVER_CURRENT", ..., "GENERIC").
 ESC_FAILURE_NAMES = {bit: name for bit, name in enum_names("ESC_FAILURE_FLAGS", "ESC_FAILURE_").items() if bit}
@@ -131,6 +136,12 @@ def neighbour_count(record: VehicleRecord) -> int | None:
         if name in record.named_int:
             return int(record.named_int[name][0])
     return None
+
+
+def neighbour_age_s(record: VehicleRecord) -> float | None:
+    """Age of the vehicle's oldest neighbour state, swarm s (NAMED_VALUE_FLOAT "NBR_AGE")."""
+    value = record.named_float.get(NEIGHBOUR_AGE_NAME)
+    return None if value is None or not math.isfinite(value[0]) else round(float(value[0]), 3)
 
 
 def vehicle_time_s(record: VehicleRecord | None) -> float | None:
@@ -198,6 +209,7 @@ def vehicle_status(record: VehicleRecord, now: float, origin=DEFAULT_ORIGIN) -> 
         "stale": heartbeat_age is None or heartbeat_age > STALE_AFTER_S,
         "last_statustext": last_text,
         "signing": None if record.signing is None else record.signing.as_dict(),
+        "neighbour_age_s": neighbour_age_s(record),
     }
 
 
@@ -224,86 +236,6 @@ def snapshot(records: list[VehicleRecord], now: float, listen: tuple[str, int],
         "signing": signing,
         "vehicles": [vehicle_status(r, now, origin) for r in records],
     })
-
-
-_NUM = {"type": "number"}
-_NUM_OR_NULL = {"type": ["number", "null"]}     # null: the vehicle sent NaN/inf
-_XYZ = {"type": ["object", "null"], "required": ["x_east", "y_north", "alt"],
-        "properties": {"x_east": _NUM_OR_NULL, "y_north": _NUM_OR_NULL, "alt": _NUM_OR_NULL}}
-_SIX = lambda item: {"type": ["array", "null"], "minItems": MOTORS, "maxItems": MOTORS,  # noqa: E731
-                     "items": {"type": [item, "null"]}}
-#: Fields the first version of the schema required (documents of that version still validate).
-REQUIRED_VEHICLE_FIELDS = [
-    "sysid", "address", "autopilot", "vehicle_type", "mode", "flight_mode", "custom_mode", "base_mode",
-    "system_status", "armed", "position_m", "velocity_mps", "position_target_m",
-    "motor_outputs", "motor_outputs_source", "motor_rpm", "motor_failure_flags",
-    "motor_faults", "neighbours", "link", "vehicle_time_s", "heartbeat_age_s",
-    "last_heard_age_s", "stale", "last_statustext",
-]
-#: Every field a vehicle object has now (added fields last).
-VEHICLE_FIELDS = REQUIRED_VEHICLE_FIELDS + ["signing"]
-_COUNT = {"type": "integer", "minimum": 0}
-_SIGNATURE_COUNTS = {
-    "type": "object", "required": ["verified", "unsigned", "rejected", "rejected_by"],
-    "properties": {"verified": _COUNT, "unsigned": _COUNT, "rejected": _COUNT,
-                   "rejected_by": {"type": "object",
-                                   "required": ["bad_signature", "replay", "stale", "future", "truncated"],
-                                   "additionalProperties": _COUNT}}}
-_LINK_SIGNING = {"anyOf": [{"type": "null"}, {
-    **_SIGNATURE_COUNTS, "required": ["key_id", *_SIGNATURE_COUNTS["required"]],
-    "properties": {**_SIGNATURE_COUNTS["properties"], "key_id": {"type": "string", "pattern": "^[0-9a-f]{8}$"}}}]}
-#: JSON Schema (draft 2020-12) of ``swarm-gcs status --json``.
-STATUS_SCHEMA = {
-    "$schema": "https://json-schema.org/draft/2020-12/schema",
-    "$id": SCHEMA_ID,
-    "type": "object",
-    "required": ["schema", "listen", "time_unix_s", "frame", "vehicles"],
-    "properties": {
-        "schema": {"const": SCHEMA_ID},
-        "listen": {"type": "string"},
-        "time_unix_s": _NUM,
-        "frame": {"type": "string"},
-        "signing": _LINK_SIGNING,
-        "vehicles": {"type": "array", "items": {
-            "type": "object",
-            "required": REQUIRED_VEHICLE_FIELDS,
-            "properties": {
-                "sysid": {"type": "integer", "minimum": 0, "maximum": 255},
-                "address": {"type": "string"},
-                "autopilot": {"type": ["string", "null"]},
-                "vehicle_type": {"type": ["string", "null"]},
-                "mode": {"type": ["string", "null"]},
-                "flight_mode": {"type": ["string", "null"]},
-                "custom_mode": {"type": ["integer", "null"]},
-                "base_mode": {"type": ["integer", "null"]},
-                "system_status": {"type": ["string", "null"]},
-                "armed": {"type": "boolean"},
-                "position_m": _XYZ,
-                "velocity_mps": {"type": ["object", "null"], "required": ["x_east", "y_north", "up"]},
-                "position_target_m": _XYZ,
-                "motor_outputs": _SIX("number"),
-                "motor_outputs_source": {"enum": ["ACTUATOR_OUTPUT_STATUS", "SERVO_OUTPUT_RAW", None]},
-                "motor_rpm": _SIX("number"),
-                "motor_failure_flags": _SIX("integer"),
-                "motor_faults": {"type": "array", "items": {
-                    "type": "object", "required": ["motor", "flags"],
-                    "properties": {"motor": {"type": "integer", "minimum": 1, "maximum": MOTORS},
-                                   "flags": {"type": "array", "items": {"type": "string"}}}}},
-                "neighbours": {"type": ["integer", "null"]},
-                "link": {"type": "object",
-                         "required": ["received", "lost", "loss_pct", "recent_loss_pct"],
-                         "properties": {"received": {"type": "integer"}, "lost": {"type": "integer"},
-                                        "loss_pct": _NUM, "recent_loss_pct": _NUM}},
-                "vehicle_time_s": {"type": ["number", "null"]},
-                "heartbeat_age_s": {"type": ["number", "null"]},
-                "last_heard_age_s": _NUM,
-                "stale": {"type": "boolean"},
-                "last_statustext": {"type": ["object", "null"]},
-                "signing": {"anyOf": [{"type": "null"}, _SIGNATURE_COUNTS]},
-            },
-        }},
-    },
-}
 
 
 # -- human-readable form (shared by `status` and `monitor`) -----------------------------
@@ -337,7 +269,7 @@ def render_table(document: dict, *, title: str | None = None):
     columns = [("sys", "right"), ("mode", "left"), ("armed", "left"),
                ("position x y alt", "right"), ("target x y alt", "right"),
                ("motors 1-6 (0..1)", "left"), ("faults", "left"), ("nbrs", "right"),
-               ("loss", "right"), ("hb age", "right")]
+               ("nbr age", "right"), ("loss", "right"), ("hb age", "right")]
     if with_signing:
         columns.append(("signed/unsigned/rejected", "right"))
     for name, justify in columns:
@@ -371,7 +303,9 @@ def render_table(document: dict, *, title: str | None = None):
         cells = [str(v["sysid"]), mode,
                  "ARMED" if v["armed"] else "-", _fmt_xyz(v["position_m"]),
                  _fmt_xyz(v["position_target_m"]), motors, faults,
-                 "n/a" if v["neighbours"] is None else str(v["neighbours"]), loss, age]
+                 "n/a" if v["neighbours"] is None else str(v["neighbours"]),
+                 "n/a" if v.get("neighbour_age_s") is None else f"{v['neighbour_age_s']:.1f}s",
+                 loss, age]
         if with_signing:
             counts = v.get("signing")
             cells.append(Text("n/a", style="dim") if counts is None else Text(

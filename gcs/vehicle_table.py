@@ -125,6 +125,7 @@ class VehicleRecord:
     esc_info: dict[int, object] = field(default_factory=dict)      # ESC_INFO by .index
     esc_status: dict[int, object] = field(default_factory=dict)    # ESC_STATUS by .index
     named_int: dict[str, tuple[int, float]] = field(default_factory=dict)   # name -> (value, t)
+    named_float: dict[str, tuple[float, float]] = field(default_factory=dict)  # name -> (value, t)
     statustext: collections.deque = field(default_factory=lambda: collections.deque(maxlen=8))
     links: dict[int, SequenceTracker] = field(default_factory=dict)         # by compid
     is_gcs: bool = False
@@ -178,9 +179,10 @@ class VehicleTable:
             record.esc_info[msg.index] = msg
         elif kind == "ESC_STATUS":
             record.esc_status[msg.index] = msg
-        elif kind == "NAMED_VALUE_INT":
+        elif kind in ("NAMED_VALUE_INT", "NAMED_VALUE_FLOAT"):
             name = msg.name.decode(errors="replace") if isinstance(msg.name, bytes) else str(msg.name)
-            record.named_int[name.rstrip("\x00")] = (msg.value, now)
+            values = record.named_int if kind == "NAMED_VALUE_INT" else record.named_float
+            values[name.rstrip("\x00")] = (msg.value, now)
         elif kind == "STATUSTEXT":
             text = msg.text.decode(errors="replace") if isinstance(msg.text, bytes) else str(msg.text)
             record.statustext.append((now, msg.severity, text.rstrip("\x00")))

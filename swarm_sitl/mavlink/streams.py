@@ -248,6 +248,13 @@ def neighbour_count(ctx: StreamContext, snap: VehicleSnapshot) -> list:
         ctx.time_boot_ms(snap), b"NEIGHBRS", int(max(0, snap.neighbours)))]
 
 
+def neighbour_age(ctx: StreamContext, snap: VehicleSnapshot) -> list:
+    """NAMED_VALUE_FLOAT "NBR_AGE": age of the oldest neighbour state heard, swarm s (NaN: none)."""
+    age = snap.extra.get("neighbour_oldest_age_s")
+    return [ctx.dialect.MAVLink_named_value_float_message(
+        ctx.time_boot_ms(snap), b"NBR_AGE", float("nan") if age is None else float(age))]
+
+
 @dataclass(frozen=True)
 class Stream:
     name: str
@@ -272,6 +279,7 @@ def default_streams(dialect: ModuleType) -> dict[int, Stream]:
         ("HOME_POSITION", home_position, 0.5),
         ("EXTENDED_SYS_STATE", extended_sys_state, 1.0),
         ("NAMED_VALUE_INT", neighbour_count, 1.0),
+        ("NAMED_VALUE_FLOAT", neighbour_age, 1.0),
         ("MISSION_CURRENT", mission_current, 1.0),
     ]
     return {getattr(dialect, f"MAVLINK_MSG_ID_{name}"): Stream(name, getattr(dialect, f"MAVLINK_MSG_ID_{name}"), fn, hz)

@@ -51,7 +51,21 @@ def test_positions_are_shown_in_the_swarm_frame():
     assert v["motor_rpm"] == [6000, 6100, 6200, 6300, 6400, 6500]
     assert v["motor_failure_flags"] == [0] * 6 and v["motor_faults"] == []
     assert v["neighbours"] == 5
+    assert v["neighbour_age_s"] is None                       # no NBR_AGE heard yet
     assert v["heartbeat_age_s"] == 0.5 and not v["stale"]
+
+
+def test_the_oldest_neighbour_age_comes_from_nbr_age():
+    table = VehicleTable()
+    m = healthy_vehicle(table)
+    feed(table, m, m.named_value_float_encode(1000, b"NBR_AGE", 0.625))
+    v = snapshot(table.vehicles(), 0.5, ("0.0.0.0", 14550))["vehicles"][0]
+    assert v["neighbour_age_s"] == 0.625
+    feed(table, m, m.named_value_float_encode(1000, b"NBR_AGE", float("nan")))
+    doc = snapshot(table.vehicles(), 0.5, ("0.0.0.0", 14550))
+    assert doc["vehicles"][0]["neighbour_age_s"] is None
+    jsonschema.validate(doc, STATUS_SCHEMA)
+    assert "nbr age" in str([c.header for c in render_table(doc).columns])
 
 
 def test_motor_fault_flags_name_the_motor():

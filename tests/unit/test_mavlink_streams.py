@@ -183,6 +183,17 @@ def test_neighbour_count_is_streamed_as_named_value_int():
     assert nv.name.rstrip("\x00") == "NEIGHBRS" and nv.value == 5
 
 
+def test_oldest_neighbour_age_is_streamed_as_named_value_float():
+    ep = OfflineEndpoint(flying_vehicle(), sysid=2)
+    snap = ep.vehicle.snapshot()
+    snap = dataclasses.replace(snap, extra={**snap.extra, "neighbour_oldest_age_s": 0.75})
+    (nv,) = build(ep, "NAMED_VALUE_FLOAT", snap)
+    assert nv.name.rstrip("\x00") == "NBR_AGE" and nv.value == 0.75
+    snap = dataclasses.replace(snap, extra={**snap.extra, "neighbour_oldest_age_s": None})
+    (nv,) = build(ep, "NAMED_VALUE_FLOAT", snap)
+    assert math.isnan(nv.value)
+
+
 def run_stream_loop(ep, seconds: float, step: float) -> None:
     """Run the endpoint's stream loop for ``seconds`` of its (manual) clock's swarm time,
     advancing ``step`` at a time and waiting each time until the loop sleeps again."""
