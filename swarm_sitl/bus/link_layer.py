@@ -90,7 +90,7 @@ class LinkLayer:
         if delay is None:
             return self._drop("out-of-range" if distance > params.range_m else "lost")
         due = t_s + delay
-        if due <= now:
+        if delay <= 0.0 or due <= now:       # (a sender's clock may be a little ahead)
             return self._deliver(item)
         queue = self._queues.setdefault(sender, [])
         if len(queue) >= self.queue_cap:
