@@ -193,8 +193,9 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def grid_scenario(n: int, path: Path, spacing: float = 4.0) -> Path:
-    """N vehicles on a square grid, to a circle around Pd 20 m east of the grid's centre."""
+def grid_scenario(n: int, path: Path, spacing: float = 4.0, network: str | None = None) -> Path:
+    """N vehicles on a square grid, to a circle around Pd 20 m east of the grid's centre;
+    ``network`` ("loss=0.1,latency_s=0.05"): those ``[network]`` keys (the link model on)."""
     side = math.ceil(math.sqrt(n))
     radius = max(6.0, 3.0 * n / (2 * math.pi))             # neighbours ~3 m apart on the circle
     lines = [f'name = "grid-{n}"', "duration_s = 600.0", "[formation]",
@@ -202,6 +203,9 @@ def grid_scenario(n: int, path: Path, spacing: float = 4.0) -> Path:
              'shape = "circle"', f"radius = {radius:.2f}", "altitude = 5.0"]
     for i in range(n):
         lines += ["[[vehicles]]", f"start = [{(i % side) * spacing:.1f}, {(i // side) * spacing:.1f}]"]
+    if network:
+        lines += ["[network]", *(f"{k.strip()} = {float(v)}" for k, v in
+                                 (item.split("=") for item in network.split(",")))]
     path.write_text("\n".join(lines) + "\n")
     return path
 
@@ -211,13 +215,15 @@ def percentile(values: list[float], q: float) -> float:
     return ordered[min(len(ordered) - 1, int(round(q / 100 * (len(ordered) - 1))))] if ordered else math.nan
 
 
-def bench_scale(sizes: list[int], seconds: float, bus_auth: str = "usrpwd") -> list[dict]:
+def bench_scale(sizes: list[int], seconds: float, bus_auth: str = "usrpwd",
+                network: str | None = None) -> list[dict]:
     from swarm_sitl.common.clock import ScaledClock
     from swarm_sitl.launch.watch import SwarmWatch
     from swarm_sitl.scenario import load_scenario
     rows = []
     for n, mode in ((n, m) for n in sizes for m in auth_modes(bus_auth, 2 if bus_auth == "both" else 1)):
-        scenario = grid_scenario(n, Path(tempfile.mkdtemp(prefix="bench-grid-")) / f"grid-{n}.toml")
+        scenario = grid_scenario(n, Path(tempfile.mkdtemp(prefix="bench-grid-")) / f"grid-{n}.toml",
+                                 network=network)
         gcs_port = free_udp_port()
         sink = UdpSink(gcs_port)
         launcher = Launcher(str(scenario), 1.0, gcs_port, "--ready-timeout", str(60 + 2 * n), n=n,
@@ -250,7 +256,7 @@ def bench_scale(sizes: list[int], seconds: float, bus_auth: str = "usrpwd") -> l
         advanced = sum(last[s] - first[s] for s in last) / max(len(last), 1)
         cpu_per_sim_s = sum(cpu1[p] - cpu0[p] for p in pids[:-1]) / n / advanced if advanced > 0 else math.nan
         router_cpu = (cpu1[pids[-1]] - cpu0[pids[-1]]) / (wall1 - wall0)
-        rows.append({"vehicles": n, "bus_auth": mode, "stats_from": len(stats), "ready_after_s": up["ready_after_s"],
+        rows.append({"vehicles": n, "bus_auth": mode, "network": network, "stats_from": len(stats), "ready_after_s": up["ready_after_s"],
                      "real_time_factor_min": min(rtf), "real_time_factor_median": round(statistics.median(rtf), 3),
                      "skipped_s_max": max(s["skipped_s"] for s in stats),
                      "window_lag_p50_s": round(percentile(lags, 50), 3),
@@ -368,6 +374,9 @@ def main() -> int:
     p.add_argument("--sizes", default="6,20,50")
     p.add_argument("--seconds", type=float, default=30.0)
     p.add_argument("--bus-auth", choices=("usrpwd", "none", "both"), default="usrpwd")
+    p.add_argument("--network", default=None, metavar="KEY=V,...",
+                   help="[network] keys of the grid scenario, e.g. loss=0.1,latency_s=0.05 "
+                        "(default none: perfect links, the link layer bypassed)")
     p = sub.add_parser("speedup")
     p.add_argument("--speedups", default="1,2,4,8")
     p.add_argument("--deadline", type=float, default=300.0)
@@ -390,7 +399,7 @@ def main() -> int:
     elif args.what == "profile":
         print(json.dumps(bench_profile(args.vehicles, args.seconds, args.warmup, args.out), indent=1))
     elif args.what == "scale":
-        bench_scale([int(x) for x in args.sizes.split(",")], args.seconds, args.bus_auth)
+        bench_scale([int(x) for x in args.sizes.split(",")], args.seconds, args.bus_auth, args.network)
     else:
         bench_speedup([float(x) for x in args.speedups.split(",")], args.deadline, args.start_delay)
     return 0
