@@ -41,12 +41,12 @@ async def bus_loop(bus, autopilot, clock: Clock, rate_hz: float = BUS_RATE_HZ,
             bus.publish(NeighbourState(**autopilot.neighbour_state_fields()))
             for report in autopilot.drain_fault_reports():
                 bus.publish_fault(FaultReport(**report))
+            if bus.has_truth:
+                bus.publish_extra("truth", truth_payload(autopilot.sysid, autopilot.time_s,
+                                                         autopilot.vehicle.state.position))
         except PayloadError as exc:
             bus.stats["unsendable"] = bus.stats.get("unsendable", 0) + 1
             bus.stats["last_error"] = f"publish: {exc}"
-        if bus.has_truth:
-            bus.publish_extra("truth", truth_payload(autopilot.sysid, autopilot.time_s,
-                                                     autopilot.vehicle.state.position))
         fresh = bus.neighbours()
         autopilot.update_neighbours(fresh, bus.lost())
         autopilot.receive_fault_reports(bus.faults())

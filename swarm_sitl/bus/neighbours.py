@@ -246,7 +246,7 @@ class NeighbourBus(SupervisedSession):
                 taken += 1
                 accept(key, payload, now)
         link = self.link
-        if link is not None and not link.bypass:
+        if link is not None and (not link.bypass or link.pending()):   # (after a heal: drain)
             for item in link.release(now):
                 if isinstance(item, NeighbourState):
                     self._keep(item, state_key(self.swarm, item.sysid), now)
