@@ -213,10 +213,10 @@ def test_up_makes_fresh_credentials_and_keeps_them_out_of_argv_and_logs(procs, t
         assert stat.S_IMODE(directory.stat().st_mode) == 0o700
         files = sorted(directory.iterdir())
         assert {f.name for f in files} == {"bus-users", "vehicle-1.cred", "vehicle-2.cred",
-                                           "observer.cred", "reader.cred"}
+                                           "observer.cred", "reader.cred", "gcs.cred"}
         assert all(stat.S_IMODE(f.stat().st_mode) == 0o600 for f in files)
         passwords = _secrets(directory / "bus-users")
-        assert len(set(passwords)) == 4                  # 2 vehicles, observer, reader
+        assert len(set(passwords)) == 5                  # 2 vehicles, observer, reader, gcs
         pids = [up["router_pid"]] + [v["pid"] for v in up["vehicles"]]
         for pid in pids:
             seen = _proc_text(pid, "cmdline") + _proc_text(pid, "environ")
