@@ -90,7 +90,11 @@ class NetworkConsole:
         return self.reports()
 
     def publish(self, state: ControlState) -> None:
-        self._pub.put(state.encode())
+        self.publish_raw(state.encode())
+
+    def publish_raw(self, payload: bytes) -> None:
+        """Put ``payload`` as it is on the control key (tests: what a vehicle refuses)."""
+        self._pub.put(payload)
 
     def push(self, state: ControlState, sysids, timeout_s: float, period_s: float = 0.5) -> set[int]:
         """Put ``state`` every ``period_s`` until every vehicle of ``sysids`` reports its

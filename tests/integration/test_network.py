@@ -184,6 +184,12 @@ def test_swarm_gcs_network_changes_what_the_vehicles_hear_live(procs, unique_swa
         assert network("partition", "1,2,3", "4,5,6") == 0
         _reports_until(console, heard(2), 30, "each group hears only its own")
         assert network("heal") == 0
-        _reports_until(console, heard(5), 30, "all six again after healing")
+        healed = _reports_until(console, heard(5), 30, "all six again after healing")
         assert network("show") == 0
+        # a malformed control message (from the gcs user: the ACL lets it through) is
+        # dropped and counted by every vehicle, which keeps the model it had
+        seq = max(r.seq for r in healed.values())
+        console.publish_raw(b'{"version": 1, "seq": 99, "base": {"loss": 7}}')
+        _reports_until(console, lambda r: all(v.link.get("control_rejected", 0) >= 1 and v.seq == seq
+                                              for v in r.values()), 20, "bad control message dropped")
     assert watch.members.members_min_xy_m >= C, watch.members.members_min_xy_m
