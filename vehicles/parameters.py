@@ -10,6 +10,9 @@ Groups (names at most 16 characters, MAVLink ``param_id``):
   setpoint is clamped to (:data:`LIMIT_PARAMS`: ``MPC_XY_VEL_MAX``, ``MPC_Z_VEL_MAX_UP``,
   ``MPC_Z_VEL_MAX_DN``, ``MPC_ACC_HOR_MAX``, PX4's names and defaults; the controller's
   own saturations bound the acceleration: tilt sigma1, vertical ``max_vertical_accel``);
+- battery and failsafes (:data:`FAILSAFE_PARAMS`): ``BAT1_*``, ``BAT_*_THR``,
+  ``COM_LOW_BAT_ACT``, ``COM_DL_LOSS_T``, ``NAV_DLL_ACT``, ``COM_POS_FS_DELAY`` (PX4's
+  names) and ``COM_SENSFAIL_ACT`` (ours: PX4 has no one action for a failed sensor);
 - the onboard planner (``FORM_*``), defaults the scenario's ``[planner]`` table, i.e. the
   thesis's Tables 4.1, 4.2 and 4.4;
 - control gains (``CTL_*``), defaults Table 2.1 as the dynamics layer defines them. Given
@@ -46,6 +49,36 @@ LIMIT_PARAMS: dict[str, tuple[float, float, float, str]] = {
     "MPC_Z_VEL_MAX_DN": (1.5, 0.2, 4.0, "descent rate limit, m/s"),
     "MPC_ACC_HOR_MAX": (5.0, 0.5, 15.0, "deceleration of a setpoint's approach to its target, m/s^2"),
 }
+
+#: Battery and failsafe parameters, PX4 names and meanings where PX4 has them (PX4 ships
+#: COM_LOW_BAT_ACT 0 and NAV_DLL_ACT 0; here the battery acts by default, the data link
+#: does not, as in PX4: a swarm flies its formation without any ground station):
+#: name -> (default, minimum, maximum, kind, description).
+FAILSAFE_PARAMS: dict[str, tuple[float, float, float, str, str]] = {
+    "BAT1_N_CELLS": (6, 1, 14, "INT32", "battery cells in series"),
+    "BAT1_CAPACITY": (16000.0, 100.0, 1e6, "REAL32", "battery capacity, mAh"),
+    "BAT1_R_INTERNAL": (0.015, 0.0005, 1.0, "REAL32", "battery pack internal resistance, ohm"),
+    "BAT_LOW_THR": (0.15, 0.12, 0.5, "REAL32", "battery low: warn below this remaining share"),
+    "BAT_CRIT_THR": (0.07, 0.05, 0.25, "REAL32", "battery critical: COM_LOW_BAT_ACT below this"),
+    "BAT_EMERGEN_THR": (0.05, 0.03, 0.1, "REAL32", "battery emergency: land below this (if acting)"),
+    "COM_LOW_BAT_ACT": (3, 0, 3, "INT32",
+                        "battery: 0 warn, 2 land at critical, 3 (1) RTL at critical, land at emergency"),
+    "COM_DL_LOSS_T": (10.0, 5.0, 300.0, "REAL32", "data link lost after this long without a GCS HEARTBEAT, s"),
+    "NAV_DLL_ACT": (0, 0, 5, "INT32", "data link loss: 0 none, 1 hold, 2 RTL, 3 land, 5 terminate"),
+    "COM_SENSFAIL_ACT": (5, 0, 5, "INT32",
+                          "GPS/IMU/baro/mag failure detected: 0 none, 1 warn, 2 hold, 3 RTL, 5 land (GF_ACTION numbering)"),
+    "COM_POS_FS_DELAY": (1.0, 0.0, 100.0, "REAL32", "a sensor failure is declared after this long, s"),
+}
+
+#: COM_LOW_BAT_ACT and NAV_DLL_ACT values (PX4's).
+LOW_BAT_WARN, LOW_BAT_RTL_OLD, LOW_BAT_LAND, LOW_BAT_RTL_THEN_LAND = 0, 1, 2, 3
+DLL_NONE, DLL_HOLD, DLL_RTL, DLL_LAND, DLL_TERMINATE = 0, 1, 2, 3, 5
+
+
+def failsafe_value(table: ParamTable, name: str) -> float:
+    """``name`` of :data:`FAILSAFE_PARAMS` from ``table``, or its default when the table lacks it."""
+    return table.value(name) if name in table else float(FAILSAFE_PARAMS[name][0])
+
 
 #: Planner parameter name -> (PlannerParams field, kind, minimum, maximum, description).
 PLANNER_PARAMS: dict[str, tuple[str, str, float, float, str]] = {
@@ -213,6 +246,8 @@ def vehicle_parameters(sysid: int, *, planner: PlannerParams | None = None, gain
     ])
     for name, (default, lo, hi, text) in LIMIT_PARAMS.items():
         table.add(Parameter(name, default, lo, hi, description=text))
+    for name, (default, lo, hi, kind, text) in FAILSAFE_PARAMS.items():
+        table.add(Parameter(name, default, lo, hi, kind, description=text))
     for name, (field, kind, lo, hi, text) in PLANNER_PARAMS.items():
         table.add(Parameter(name, _planner_value(planner, field), lo, hi, kind, description=text))
     if gains is not None:

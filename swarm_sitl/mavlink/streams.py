@@ -23,25 +23,13 @@ from typing import Callable
 
 from swarm_sitl.mavlink import conversions as cv
 from swarm_sitl.mavlink import dialect, modes
+from swarm_sitl.mavlink.health import battery_status, sys_status, sys_voltage_v
 from swarm_sitl.common.vehicle_api import FlightMode, LandedState, VehicleSnapshot
 
 MOTORS = 6
 MIN_INTERVAL_S = 0.02
 """Fastest stream we agree to (50 Hz): a huge requested rate is clamped to this."""
 MAX_INTERVAL_S = 3600.0
-
-#: SYS_STATUS present/enabled sensors (MAV_SYS_STATUS_SENSOR bits).
-SENSORS_PRESENT = (dialect.MAV_SYS_STATUS_SENSOR_3D_GYRO | dialect.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-                   | dialect.MAV_SYS_STATUS_SENSOR_3D_MAG | dialect.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-                   | dialect.MAV_SYS_STATUS_SENSOR_GPS | dialect.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
-                   | dialect.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
-                   | dialect.MAV_SYS_STATUS_SENSOR_YAW_POSITION | dialect.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
-                   | dialect.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
-                   | dialect.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | dialect.MAV_SYS_STATUS_AHRS
-                   | dialect.MAV_SYS_STATUS_SENSOR_BATTERY)
-
-BATTERY_FULL_MV = 25200      # 6S LiPo, 4.2 V per cell
-BATTERY_EMPTY_MV = 21000     # 3.5 V per cell
 
 _LANDED = {LandedState.ON_GROUND: dialect.MAV_LANDED_STATE_ON_GROUND,
            LandedState.IN_AIR: dialect.MAV_LANDED_STATE_IN_AIR,
@@ -120,26 +108,6 @@ def heartbeat(ctx: StreamContext, snap: VehicleSnapshot) -> list:
         dialect.MAV_TYPE_HEXAROTOR, modes.mav_autopilot(ctx.autopilot),
         modes.base_mode(ctx.autopilot, snap.mode, snap.armed), heartbeat_custom_mode(ctx, snap),
         system_status(snap), 3)]
-
-
-def sensors_health(snap: VehicleSnapshot) -> int:
-    """SYS_STATUS health: MOTOR_OUTPUTS cleared when any motor failed, YAW_POSITION when
-    the allocation has lost yaw authority. GEOFENCE is healthy though no fence is present
-    (as ArduPilot reports it; MAVProxy announces "fence breach" otherwise)."""
-    health = SENSORS_PRESENT | dialect.MAV_SYS_STATUS_GEOFENCE
-    if any(snap.motor_failed):
-        health &= ~dialect.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
-    if not snap.yaw_controllable:
-        health &= ~dialect.MAV_SYS_STATUS_SENSOR_YAW_POSITION
-    return health
-
-
-def sys_status(ctx: StreamContext, snap: VehicleSnapshot) -> list:
-    remaining = min(1.0, max(0.0, cv.finite_or(snap.battery_remaining, 0.0)))
-    voltage = int(BATTERY_EMPTY_MV + remaining * (BATTERY_FULL_MV - BATTERY_EMPTY_MV))
-    return [ctx.dialect.MAVLink_sys_status_message(
-        SENSORS_PRESENT, SENSORS_PRESENT, sensors_health(snap), 0, voltage, -1,
-        int(round(remaining * 100)), 0, 0, 0, 0, 0, 0)]
 
 
 def attitude(ctx: StreamContext, snap: VehicleSnapshot) -> list:
@@ -222,11 +190,6 @@ def esc_status(ctx: StreamContext, snap: VehicleSnapshot) -> list:
         messages.append(ctx.dialect.MAVLink_esc_status_message(
             first, ctx.time_usec(snap), rpm + [0] * pad, [voltage] * len(rpm) + [0.0] * pad, [0.0] * 4))
     return messages
-
-
-def sys_voltage_v(snap: VehicleSnapshot) -> float:
-    remaining = min(1.0, max(0.0, cv.finite_or(snap.battery_remaining, 0.0)))
-    return (BATTERY_EMPTY_MV + remaining * (BATTERY_FULL_MV - BATTERY_EMPTY_MV)) / 1000.0
 
 
 def home_position(ctx: StreamContext, snap: VehicleSnapshot) -> list:
@@ -381,4 +344,5 @@ def autopilot_version(ctx: StreamContext, snap: VehicleSnapshot) -> list:
 
 def on_request_builders(dialect: ModuleType) -> dict[int, Builder]:
     """Messages sent only when asked for (REQUEST_MESSAGE), besides the default streams."""
-    return {dialect.MAVLINK_MSG_ID_AUTOPILOT_VERSION: autopilot_version}
+    return {dialect.MAVLINK_MSG_ID_AUTOPILOT_VERSION: autopilot_version,
+            dialect.MAVLINK_MSG_ID_BATTERY_STATUS: battery_status}

@@ -3,6 +3,7 @@ delegates to (package docstring: ``vehicles.autopilot``)."""
 from __future__ import annotations
 
 import functools
+import math
 from collections import deque
 from typing import Any, Callable
 
@@ -15,6 +16,7 @@ from swarm_sitl.fcs.vehicle_io import VehicleIO
 from swarm_sitl.planning.config import PlannerParams
 from vehicles import parameters as vp
 from vehicles.autopilot.commands import CommandHandler
+from vehicles.autopilot.failsafes import Failsafes
 from vehicles.autopilot.faults import MOTORS, FaultManager
 from vehicles.autopilot.guidance import Guidance
 from vehicles.autopilot.modes import Modes
@@ -113,6 +115,7 @@ class Autopilot:
         self.plans = PlanStore(self)
         self.modes = Modes(self)
         self.safety = Safety(self)
+        self.failsafes = Failsafes(self, seed)
         self.commands = CommandHandler(self)
 
     # ----------------------------------------------------------------- the commands
@@ -137,6 +140,11 @@ class Autopilot:
     # the bus: neighbours heard, FaultReports sent and received
     update_neighbours = _delegate("planning", PlannerGlue.update_neighbours)
     drain_fault_reports = _delegate("faults", FaultManager.drain_reports)
+    # sensor, battery and link failures (vehicles.autopilot.failsafes)
+    inject_failure = _delegate("failsafes", Failsafes.inject)
+    gcs_heard = _delegate("failsafes", Failsafes.gcs_heard)
+    rc_signal_failed = _part("failsafes", "rc_signal_failed")
+    mavlink_signal_failed = _part("failsafes", "mavlink_signal_failed")
     receive_fault_reports = _delegate("faults", FaultManager.receive_reports)
 
     # ----------------------------------------------------------------- state queries
@@ -214,13 +222,17 @@ class Autopilot:
         s, v = self.vehicle.estimate(), self.vehicle
         p = self.planning.planner
         latencies = self.faults.latencies
+        reported = self.failsafes.snapshot_extra()
+        heading = reported["heading_rad"]
+        remaining = reported["battery"]["remaining"] if reported["battery"] else math.nan
         return VehicleSnapshot(
             sysid=self.sysid, time_s=self._t, mode=self.mode, armed=self.armed,
             landed=self.landed_state(),
             position_m=tuple(float(x) for x in s.position),
             velocity_mps=tuple(float(x) for x in s.velocity),
-            attitude_rad=tuple(float(x) for x in s.euler),
-            body_rates_radps=tuple(float(x) for x in s.body_rates),
+            attitude_rad=(float(s.euler[0]), float(s.euler[1]),
+                          float(s.euler[2]) if heading is None else float(heading)),
+            body_rates_radps=self.failsafes.reported_rates(s.body_rates),
             position_target_m=tuple(float(x) for x in self.guidance.position) if self.armed else None,
             motor_outputs=tuple(float(x) for x in v.motor_outputs),
             motor_speeds_radps=tuple(float(x) for x in s.motor_speeds),
@@ -229,14 +241,14 @@ class Autopilot:
             yaw_controllable=bool(v.yaw_controllable),
             neighbours=len(self.neighbours),
             home_m=tuple(float(x) for x in self.home),
-            mission=self.modes.mission.status(),
+            mission=self.modes.mission.status(), battery_remaining=remaining,
             extra={"active": self.active, "in_formation": self.in_formation, "faulty": self.faulty,
                    "isolated_motors": self.isolated_motors,
                    "detection_latency_s": tuple(latencies.get(m) for m in self.isolated_motors),
                    "fdi_cpu_s": round(self.fdi.cpu_s, 4), "terminated": self.terminated,
                    "descending_on_failure": self.descending_on_failure,
                    "formation_cost": None if p is None else p.last_cost,
-                   "planner_steps": 0 if p is None else p.steps, **self.status},
+                   "planner_steps": 0 if p is None else p.steps, **reported, **self.status},
         )
 
     def neighbour_state_fields(self) -> dict[str, Any]:
@@ -295,6 +307,7 @@ class Autopilot:
             self.guidance.velocity = np.zeros(3)
         if not self.resting:
             self.faults.step(t, dt)
+        self.failsafes.step(dt)
         if self.armed:
             self.modes.detect_touchdown(t + dt)
         self._t = t + dt

@@ -68,6 +68,11 @@ class Safety:
         self.ap = ap
         self._fence_breached = False
 
+    @property
+    def fence_breached(self) -> bool:
+        """The vehicle is outside the geofence now (as last checked, armed)."""
+        return self._fence_breached
+
     def geofence_violation(self, position) -> str:
         """Why ``position`` (ENU m) is outside the geofence (cylinder or zones), or ""."""
         problem = self.cylinder_violation(position)
@@ -180,6 +185,11 @@ class Safety:
         violation = self.geofence_violation(ap.position)
         if violation:
             return f"outside geofence: {violation}"
+        f = ap.failsafes
+        if f.declared:
+            return f"{', '.join(f.unhealthy())} failed"
+        if f.battery_level >= 2:
+            return f"battery {f.remaining:.0%}: below BAT_CRIT_THR"
         return ""
 
     def flying_problem(self) -> str:
