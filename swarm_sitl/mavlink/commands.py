@@ -24,13 +24,8 @@ param1..4, ``x``/``y`` = latitude/longitude in degE7 and ``z`` the altitude in i
 * REQUEST_MESSAGE (512): param1 message id (any streamable message, AUTOPILOT_VERSION,
   HOME_POSITION). REQUEST_AUTOPILOT_CAPABILITIES (520) -> AUTOPILOT_VERSION.
   GET_HOME_POSITION (410) -> HOME_POSITION.
-* INJECT_FAILURE (420): param1 failure unit, only FAILURE_UNIT_SYSTEM_MOTOR (101);
-  param2 failure type: OK (0) clears, OFF (1) thrust factor 0, WRONG (4) partial thrust
-  with param5 = thrust factor 0..1 (required); other types UNSUPPORTED. param3 instance =
-  motor 1..6, 0 = all motors; NaN -> param4 bitmask (bit 0 = motor 1). Refused (DENIED)
-  unless parameter SYS_FAILURE_EN exists and is 1, as in PX4. The endpoint adds
-  SYS_FAILURE_EN = 1 when the vehicle's table lacks it (a simulator exists to test
-  failures; PX4's own default is 0).
+* INJECT_FAILURE (420): motors, sensors, battery, RC and MAVLink signal; see
+  :mod:`.failure_injection`.
 * MISSION_START (300): fly the uploaded mission (:mod:`.missions`), or without one start
   the formation (same as USER_1 with param1 = 1).
 * **Swarm formation, MAV_CMD_USER_1 (31010)** — used by the ground station:
@@ -57,7 +52,6 @@ from swarm_sitl.common.vehicle_api import CommandResult, FlightMode, Outcome, Se
 
 FORCE_MAGIC = 21196
 INT32_MAX = 2**31 - 1
-MOTORS = 6
 SWARM_FORMATION_COMMAND = dialect.MAV_CMD_USER_1
 FRAMES_AMSL = (dialect.MAV_FRAME_GLOBAL, dialect.MAV_FRAME_GLOBAL_INT)
 FRAMES_RELATIVE = (dialect.MAV_FRAME_GLOBAL_RELATIVE_ALT, dialect.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
@@ -123,17 +117,6 @@ def lat_lon(args: CommandArgs) -> tuple[float, float] | None:
     if math.isnan(lat) or math.isnan(lon):
         return None
     return lat, lon
-
-
-def motor_instances(instance: float, bitmask: float) -> list[int] | str:
-    """INJECT_FAILURE param3/param4 -> motors 1..6, or an error string."""
-    if math.isnan(instance):
-        if not math.isfinite(bitmask) or bitmask < 1 or bitmask != int(bitmask) or int(bitmask) >= 1 << MOTORS:
-            return f"instance bitmask {bitmask!r} must select motors 1..{MOTORS}"
-        return [i + 1 for i in range(MOTORS) if int(bitmask) >> i & 1]
-    if not math.isfinite(instance) or instance != int(instance) or not 0 <= instance <= MOTORS:
-        return f"motor {instance:g} out of range 1..{MOTORS} (0 = all)"
-    return list(range(1, MOTORS + 1)) if instance == 0 else [int(instance)]
 
 
 # ---- handlers --------------------------------------------------------------------------
@@ -238,38 +221,6 @@ def get_home_position(ctx: EndpointContext, args: CommandArgs, sender: Sender) -
     return Outcome.accepted()
 
 
-def inject_failure(ctx: EndpointContext, args: CommandArgs, sender: Sender) -> Outcome:
-    if "SYS_FAILURE_EN" not in ctx.params or ctx.params.value("SYS_FAILURE_EN") != 1:
-        return Outcome.denied("failure injection disabled: set SYS_FAILURE_EN to 1")
-    unit, ftype = args.p(1), args.p(2)
-    if unit != dialect.FAILURE_UNIT_SYSTEM_MOTOR:
-        return unsupported(f"failure unit {unit:g} not supported (only motors, {dialect.FAILURE_UNIT_SYSTEM_MOTOR})")
-    motors = motor_instances(args.p(3), args.p(4))
-    if isinstance(motors, str):
-        return Outcome.denied(motors)
-    if ftype == dialect.FAILURE_TYPE_OK:
-        if len(motors) == MOTORS:
-            return ctx.vehicle.clear_motor_failure(None)
-        return _all_motors(lambda m: ctx.vehicle.clear_motor_failure(m), motors)
-    if ftype == dialect.FAILURE_TYPE_OFF:
-        factor = 0.0
-    elif ftype == dialect.FAILURE_TYPE_WRONG:
-        factor = args.p(5)
-        if not (math.isfinite(factor) and 0.0 <= factor <= 1.0):
-            return Outcome.denied(f"partial failure needs param5 = thrust factor 0..1, got {factor!r}")
-    else:
-        return unsupported(f"failure type {ftype:g} not supported (OK 0, OFF 1, WRONG 4 with param5 thrust)")
-    return _all_motors(lambda m: ctx.vehicle.inject_motor_failure(m, factor), motors)
-
-
-def _all_motors(fn, motors: list[int]) -> Outcome:
-    for m in motors:
-        out = fn(m)
-        if not out.ok:
-            return out
-    return Outcome.accepted()
-
-
 def formation(ctx: EndpointContext, args: CommandArgs, sender: Sender) -> Outcome:
     action = args.p(1)
     if action == 0.0:
@@ -301,6 +252,7 @@ def mission_start(ctx: EndpointContext, args: CommandArgs, sender: Sender) -> Ou
 
 def handlers(dialect) -> dict[int, Handler]:
     """MAV_CMD -> handler."""
+    from swarm_sitl.mavlink import failure_injection   # it builds on this module
     d = dialect
     return {
         d.MAV_CMD_COMPONENT_ARM_DISARM: arm_disarm,
@@ -314,7 +266,7 @@ def handlers(dialect) -> dict[int, Handler]:
         d.MAV_CMD_REQUEST_MESSAGE: request_message,
         d.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: request_autopilot_capabilities,
         d.MAV_CMD_GET_HOME_POSITION: get_home_position,
-        d.MAV_CMD_INJECT_FAILURE: inject_failure,
+        d.MAV_CMD_INJECT_FAILURE: failure_injection.inject_failure,
         d.MAV_CMD_MISSION_START: mission_start,
         SWARM_FORMATION_COMMAND: formation,
     }

@@ -59,7 +59,7 @@ from typing import Mapping
 
 from swarm_sitl.common.clock import Clock, sleep_wall, wall_now
 from swarm_sitl.common.frames import DEFAULT_ORIGIN, check_origin
-from swarm_sitl.mavlink import (budget, commands, ftp, links, missions, mode_setting, modes,
+from swarm_sitl.mavlink import (budget, commands, failure_injection, ftp, links, missions, mode_setting, modes,
                                offboard, params_protocol, ports, streams, transport)
 from swarm_sitl.mavlink import signing as sg
 from swarm_sitl.mavlink.context import Address, Sender
@@ -144,7 +144,7 @@ class MavlinkEndpoint:
         self._handlers = {}
         for module in (commands, offboard, params_protocol, missions, ftp, links, mode_setting):
             self._handlers.update(module.HANDLERS)
-        self._handlers["SETUP_SIGNING"] = self._on_setup_signing
+        self._handlers = failure_injection.gated({**self._handlers, "SETUP_SIGNING": self._on_setup_signing})
         if self.autopilot == modes.ARDUPILOT:
             self.command_handlers = {**self.command_handlers,
                                      **mode_setting.ardupilot_command_handlers(dialect)}

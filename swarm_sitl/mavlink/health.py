@@ -1,11 +1,13 @@
-"""SYS_STATUS and BATTERY_STATUS: the vehicle's sensors, their health, and its battery.
+"""SYS_STATUS, BATTERY_STATUS and SCALED_PRESSURE: the vehicle's sensors, their health,
+its battery and its barometer.
 
 Pure builders ``(StreamContext, VehicleSnapshot) -> list[message]`` like those of
 :mod:`.streams`. They read what the autopilot reports in ``VehicleSnapshot.extra``
 (``vehicles.autopilot.failsafes.Failsafes.snapshot_extra``): ``battery`` (a dict of
 ``voltage_v`` V, ``current_a`` A, ``remaining`` 0..1, ``consumed_mah`` mAh, ``cells``; None
 when the battery gives no data), ``sensors_failed`` (names of declared failures),
-``rc_signal_failed`` and ``geofence_breached``. A snapshot without them (a vehicle with no
+``rc_signal_failed``, ``geofence_breached`` and ``baro_alt_m`` (barometric altitude above
+the swarm origin, m; None when the barometer gives nothing). A snapshot without them (a vehicle with no
 battery model) reports a healthy vehicle and ``battery_remaining`` only.
 
 SYS_STATUS bits (MAV_SYS_STATUS_SENSOR): every sensor simulated is present and enabled;
@@ -110,3 +112,26 @@ def battery_status(ctx, snap: VehicleSnapshot) -> list:
         min(32767, int(round(current * 100))), int(cv.finite_or(b.get("consumed_mah"), -1)), -1,
         -1 if not math.isfinite(remaining) else int(round(100 * min(1.0, max(0.0, remaining)))),
         0, charge_state, [0, 0, 0, 0], _d.MAV_BATTERY_MODE_UNKNOWN, 0)]
+
+
+def pressure_hpa(altitude_amsl_m: float) -> float:
+    """ISA static pressure (hPa) at a geopotential altitude (m AMSL) in the troposphere."""
+    return 1013.25 * (1.0 - 2.25577e-5 * altitude_amsl_m) ** 5.25588
+
+
+def baro_altitude(snap: VehicleSnapshot) -> float | None:
+    """Barometric altitude above the swarm origin (m) the vehicle reports, or None: for
+    ALTITUDE.altitude_monotonic/amsl (add the origin's altitude) and SCALED_PRESSURE."""
+    alt = snap.extra.get("baro_alt_m", snap.position_m[2])
+    return None if alt is None or not math.isfinite(alt) else float(alt)
+
+
+def scaled_pressure(ctx, snap: VehicleSnapshot) -> list:
+    """SCALED_PRESSURE from the barometer (ISA, 15 C at sea level); nothing without it."""
+    alt = baro_altitude(snap)
+    if alt is None:
+        return []
+    amsl = ctx.origin[2] + alt
+    temperature_cdeg = int(round((15.0 - 0.0065 * amsl) * 100))
+    return [ctx.dialect.MAVLink_scaled_pressure_message(
+        ctx.time_boot_ms(snap), pressure_hpa(amsl), 0.0, temperature_cdeg, 0)]

@@ -23,7 +23,7 @@ from typing import Callable
 
 from swarm_sitl.mavlink import conversions as cv
 from swarm_sitl.mavlink import dialect, modes
-from swarm_sitl.mavlink.health import battery_status, sys_status, sys_voltage_v
+from swarm_sitl.mavlink.health import battery_status, scaled_pressure, sys_status, sys_voltage_v
 from swarm_sitl.common.vehicle_api import FlightMode, LandedState, VehicleSnapshot
 
 MOTORS = 6
@@ -123,9 +123,11 @@ def local_position_ned(ctx: StreamContext, snap: VehicleSnapshot) -> list:
 
 
 def global_position_int(ctx: StreamContext, snap: VehicleSnapshot) -> list:
-    if not cv.finite3(snap.position_m):
+    """Nothing without a global position (GPS failed: ``extra["gnss_position_m"]`` None)."""
+    position = snap.extra.get("gnss_position_m", snap.position_m)
+    if position is None or not cv.finite3(position):
         return []
-    lat, lon, alt, rel = cv.to_global_int(snap.position_m, ctx.origin)
+    lat, lon, alt, rel = cv.to_global_int(position, ctx.origin)
     vn, ve, vd = (int(round(cv.finite_or(c) * 100.0)) for c in cv.enu_to_ned(snap.velocity_mps))
     clamp16 = lambda v: max(-32768, min(32767, v))  # noqa: E731
     return [ctx.dialect.MAVLink_global_position_int_message(
@@ -345,4 +347,5 @@ def autopilot_version(ctx: StreamContext, snap: VehicleSnapshot) -> list:
 def on_request_builders(dialect: ModuleType) -> dict[int, Builder]:
     """Messages sent only when asked for (REQUEST_MESSAGE), besides the default streams."""
     return {dialect.MAVLINK_MSG_ID_AUTOPILOT_VERSION: autopilot_version,
-            dialect.MAVLINK_MSG_ID_BATTERY_STATUS: battery_status}
+            dialect.MAVLINK_MSG_ID_BATTERY_STATUS: battery_status,
+            dialect.MAVLINK_MSG_ID_SCALED_PRESSURE: scaled_pressure}

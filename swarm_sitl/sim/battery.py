@@ -16,8 +16,8 @@ Pure and deterministic (no I/O). Units: SI except where a MAVLink/PX4 habit says
 - The charge counts down by coulomb counting: ``soc -= I dt / (3.6 capacity_mAh)``.
 
 With the default 6S 16 000 mAh pack and the F550-class airframe (hover shaft power
-6 kt w^3 = 0.92 kW at w = 581 rad/s) hover draws about 50 A, so a pack lasts ~17 min of hover
-and the thesis's 300 s scenarios use about a third of it: the battery failsafe (15 % by
+6 kt w^3 = 0.92 kW at w = 581 rad/s) hover draws about 50 A, so a pack lasts ~16 min of hover
+to 15 % and the thesis's 300 s scenarios use about a quarter of it: the battery failsafe (15 % by
 default) never triggers in them (docs/mavlink.md, "Battery").
 """
 from __future__ import annotations

@@ -235,7 +235,7 @@ class SensorFaults:
 class FaultyImu:
     """An :class:`~swarm_sitl.sim.sensors.Imu` behind the gyro and accelerometer faults of
     ``faults``: :meth:`sample` is the faulty reading (OFF: the last one delivered repeats,
-    ``stale`` is True); ``last_clean`` is what a healthy redundant IMU gave at the same
+    ``stale_gyro`` / ``stale_accel`` True); ``last_clean`` is what a healthy redundant IMU gave at the same
     instant (what the vehicle's sensor voting compares against)."""
 
     def __init__(self, imu, faults: SensorFaults) -> None:
@@ -243,7 +243,7 @@ class FaultyImu:
         self.faults = faults
         self.last_clean = None
         self.last = None
-        self.stale = False
+        self.stale_gyro = self.stale_accel = False
 
     def __getattr__(self, name):                       # noise, bias, dt, ... of the IMU
         return getattr(self.imu, name)
@@ -254,7 +254,7 @@ class FaultyImu:
         gyro = self.faults[FailureUnit.GYRO].apply(clean.gyro)
         accel = self.faults[FailureUnit.ACCEL].apply(clean.accel)
         prev = self.last if self.last is not None else clean
-        self.stale = gyro is None or accel is None
+        self.stale_gyro, self.stale_accel = gyro is None, accel is None
         out = type(clean)(clean.time_s, prev.gyro if gyro is None else gyro,
                           prev.accel if accel is None else accel)
         self.last = out

@@ -140,7 +140,8 @@ class Failsafes:
             if not isinstance(imu, FaultyImu) or imu.last is None:
                 return None, None, False
             name = "gyro" if u is U.GYRO else "accel"
-            return getattr(imu.last_clean, name), (None if imu.stale else getattr(imu.last, name)), True
+            stale = imu.stale_gyro if u is U.GYRO else imu.stale_accel
+            return getattr(imu.last_clean, name), (None if stale else getattr(imu.last, name)), True
         if u is U.MAG:
             yaw = float(st.euler[2])
             return yaw, self.faults[U.MAG].apply(yaw), True
@@ -219,8 +220,7 @@ class Failsafes:
             ap.event(Severity.CRITICAL, f"{reason}: returning")
             ap.modes.rtl.enter()
         elif action == vp.GF_ACTION_LAND:
-            ap.event(Severity.CRITICAL, f"{reason}: landing")
-            ap.modes.land.enter(reason)
+            ap.modes.land.enter(reason)          # says "landing: <reason>"
 
     def _check_data_link(self) -> None:
         ap = self.ap
@@ -240,8 +240,11 @@ class Failsafes:
 
     # ----------------------------------------------------------------- reports
     def unhealthy(self) -> tuple[str, ...]:
-        """Failed sensors as declared (SYS_STATUS health): "gyro", ..., "battery", "rc signal"."""
+        """Failed sensors as declared (SYS_STATUS health): "gyro", ..., "battery" (also at
+        critical charge), "rc signal"."""
         names = [unit_name(u) for u in self.declared]
+        if self.battery_level >= 2 and U.BATTERY not in self.declared:
+            names.append(unit_name(U.BATTERY))      # critical or emergency: unhealthy, as PX4
         if self.rc_signal_failed:
             names.append(unit_name(U.RC_SIGNAL))
         return tuple(names)
