@@ -60,7 +60,7 @@ def inject_failure(ctx: EndpointContext, args: CommandArgs, sender: Sender) -> O
         value = args.p(5)
         outcome = inject(int(unit), int(ftype), value if math.isfinite(value) else None)
     if outcome.result is unsupported("").result:
-        ctx.notice(Severity.WARNING, f"INJECT_FAILURE: {outcome.reason}")
+        ctx.notice(Severity.WARNING, outcome.reason)
     return outcome
 
 
@@ -80,7 +80,7 @@ def _motor_failure(ctx: EndpointContext, args: CommandArgs, ftype: float) -> Out
             return Outcome.denied(f"partial failure needs param5 = thrust factor 0..1, got {factor!r}")
     else:
         outcome = unsupported(f"motor failure type {ftype:g} not supported (OK 0, OFF 1, WRONG 4 with param5 thrust)")
-        ctx.notice(Severity.WARNING, f"INJECT_FAILURE: {outcome.reason}")
+        ctx.notice(Severity.WARNING, outcome.reason)
         return outcome
     return _all_motors(lambda m: ctx.vehicle.inject_motor_failure(m, factor), motors)
 
