@@ -16,7 +16,10 @@ The swarm is watched through a :class:`swarm_sitl.bus.SwarmObserver` (Zenoh) and
 :class:`~swarm_sitl.launch.watch.SwarmWatch`, which feed the table and, with
 ``--until-converged``, the report: convergence time (swarm seconds, the start of a converged
 streak held ``--hold`` seconds), the smallest horizontal separation seen between vehicles
-and between a vehicle and an obstacle, and the final positions.
+and between a vehicle and an obstacle, the final positions, and the faults seen (motor
+failures, vehicles leaving or rejoining the formation, lost vehicles; each also a line as
+it happens). A run stopped by Ctrl-C reports "interrupted". On a terminal the table is
+live; otherwise (a pipe, a log) a fresh table is printed every ``TABLE_EVERY_S``.
 
 The options and the children's command lines: :mod:`swarm_sitl.launch.options` (signing:
 the ``up`` event and the logs show only the key id,
@@ -45,6 +48,7 @@ from swarm_sitl.launch.watch import SwarmWatch
 from swarm_sitl.mavlink.signing import SigningError, describe
 
 POLL_S = 0.05               # observer poll period, wall seconds
+TABLE_EVERY_S = 10.0        # stdout not a terminal: a table this often, wall seconds
 EXIT_CHILD_DIED = 3         # a child exited while the swarm ran (docs/command-line.md)
 
 
@@ -218,7 +222,7 @@ class UpRun:
         deadline_s = self.args.deadline or self.scenario.duration_s
         live = self._live_table()
         with live if live is not None else contextlib.nullcontext():
-            printed = False          # not a terminal: one table once every vehicle has reported
+            next_table = 0.0         # not a terminal: when the next table is printed (monotonic s)
             self._live = live
             while True:
                 now = self.clock.now()
@@ -227,13 +231,20 @@ class UpRun:
                     self._say("every vehicle has exited: nothing left to watch")
                     return self._report(observer) if self.args.until_converged else None
                 converged = self.watch.step(observer, now)
+                for fault in self.watch.faults.take_new():     # one line each, as they happen
+                    line = f"t = {fault['at_s']:.1f} s: {fault['text']}"
+                    if self.args.json or live is not None:
+                        self._emit({"event": "fault", **fault}) if self.args.json else self._say(line)
+                    else:
+                        print(f"swarm-sitl up: {line}", flush=True)
                 if live is not None:
                     live.update(self._table(observer))
-                elif not printed and not self.args.json and (
+                elif not self.args.json and time.monotonic() >= next_table and (
                         set(observer.states()) >= set(self.sysids) or now > 5.0):
+                    # not a terminal (a pipe, a log): a fresh table every TABLE_EVERY_S
                     from rich.console import Console
                     Console(width=max(120, Console().width)).print(self._table(observer))
-                    printed = True
+                    next_table = time.monotonic() + TABLE_EVERY_S
                 if self.args.until_converged and (converged or now >= deadline_s):
                     return self._report(observer)
                 await asyncio.sleep(POLL_S)
@@ -307,6 +318,8 @@ class UpRun:
             return
         verdict = (f"converged at t = {report['convergence_time_s']:.1f} s (held {report['hold_s']:g} s)"
                    if report["converged"] else f"NOT converged by t = {report['ended_at_s']:.1f} s")
+        if report["interrupted"] and not report["converged"]:
+            verdict = f"interrupted at t = {report['ended_at_s']:.1f} s (Ctrl-C), before converging"
         if report["died"]:
             formed = ("the others formed at t = "
                       f"{report['convergence_time_s']:.1f} s" if report["formation_converged"]
@@ -322,6 +335,10 @@ class UpRun:
             print(f"  sysid {sysid}: x={pos[0]:8.2f} y={pos[1]:8.2f} z={pos[2]:6.2f} m (ENU)")
         if report["lost"]:
             print(f"lost: {report['lost']}")
+        faults = report.get("faults") or []
+        print(f"faults: {len(faults) or 'none'}")
+        for fault in faults:
+            print(f"  t = {fault['at_s']:.1f} s: {fault['text']}")
 
     def _live_table(self):
         if self.args.json or not sys.stdout.isatty():

@@ -91,6 +91,53 @@ class ClockLag:
         return [lag for lags in self.lags_s.values() for lag in lags]
 
 
+@dataclass
+class FaultLog:
+    """The faults the swarm's states show, in order (each a JSON-ready dict with ``sysid``,
+    ``at_s`` swarm s, ``kind`` and ``text``): a motor the vehicle declared failed, a vehicle
+    leaving the formation (the others re-form: a reconfiguration) or rejoining it, a vehicle
+    lost (no liveliness). ``new`` holds those not yet taken by :meth:`take_new`."""
+
+    events: list[dict] = field(default_factory=list)
+    new: list[dict] = field(default_factory=list)
+    _failed: dict[int, set[int]] = field(default_factory=dict)
+    _active: dict[int, bool] = field(default_factory=dict)
+    _lost: set[int] = field(default_factory=set)
+
+    def _add(self, sysid: int, at_s: float, kind: str, text: str, **more) -> None:
+        event = {"sysid": sysid, "at_s": round(at_s, 3), "kind": kind, "text": text, **more}
+        self.events.append(event)
+        self.new.append(event)
+
+    def update(self, state) -> None:
+        """Take one :class:`~swarm_sitl.bus.NeighbourState`."""
+        sysid, t = state.sysid, state.time_s
+        failed = {i + 1 for i, f in enumerate(state.motor_failed) if f}
+        fresh = sorted(failed - self._failed.get(sysid, set()))
+        self._failed[sysid] = failed
+        if fresh:
+            motors = ",".join(map(str, fresh))
+            self._add(sysid, t, "motor-failure", f"vehicle {sysid}: motor {motors} failed", motors=fresh)
+        was = self._active.get(sysid)
+        self._active[sysid] = state.active
+        if was is True and not state.active:       # (never active yet: still starting)
+            others = sum(1 for s, a in self._active.items() if a and s != sysid and s not in self._lost)
+            self._add(sysid, t, "left-formation", f"vehicle {sysid} left the formation ({state.mode}); "
+                      f"the formation reconfigures to {others} vehicles")
+        elif was is False and state.active:
+            self._add(sysid, t, "rejoined", f"vehicle {sysid} rejoined the formation")
+
+    def update_lost(self, lost, now_s: float) -> None:
+        """The observer's lost vehicles (``now_s``: the shared clock, swarm s)."""
+        for sysid in sorted(set(lost) - self._lost):
+            self._lost.add(sysid)
+            self._add(sysid, now_s if math.isfinite(now_s) else 0.0, "lost", f"vehicle {sysid} lost (no liveliness)")
+
+    def take_new(self) -> list[dict]:
+        out, self.new = self.new, []
+        return out
+
+
 class ConvergenceWatch:
     """Formation convergence (every active vehicle within tol of its targets, as
     :func:`swarm_sitl.planning.formation.converged`), held for ``hold_s`` swarm seconds;
@@ -134,7 +181,7 @@ class SwarmWatch:
     """Everything measured of one swarm seen through a :class:`SwarmObserver`.
 
     Always: :attr:`separation` (a :class:`SeparationTracker` over the vehicles not lost,
-    the report's figures). ``hold_s``: :attr:`convergence`. ``members``: :attr:`members`
+    the report's figures) and :attr:`faults` (a :class:`FaultLog`). ``hold_s``: :attr:`convergence`. ``members``: :attr:`members`
     (a :class:`MemberSeparation`, the fault tests' figures). ``clock_lag``: :attr:`clock`
     (a :class:`ClockLag`, the benchmarks' skew). Parts not asked for are None.
     """
@@ -145,6 +192,7 @@ class SwarmWatch:
         self.convergence = ConvergenceWatch(scenario, hold_s) if hold_s is not None else None
         self.members = MemberSeparation() if members else None
         self.clock = ClockLag() if clock_lag else None
+        self.faults = FaultLog()
 
     def step(self, observer, now_s: float = math.nan) -> bool:
         """Take every new sample (``now_s``: the shared clock, swarm s; needed for the
@@ -156,10 +204,12 @@ class SwarmWatch:
                 self.members.update(s)
             if self.clock is not None:
                 self.clock.update(s, now_s)
+            self.faults.update(s)
             if s.sysid in lost:
                 continue
             others = {k for k in self.separation.latest if k not in lost}
             self.separation.update(s.sysid, s.position_m, others)
+        self.faults.update_lost(lost, now_s)
         if self.members is not None:
             self.members.excluded.update(observer.lost())
         if self.convergence is None:
@@ -182,4 +232,5 @@ class SwarmWatch:
             "final_positions": {str(sid): [round(c, 3) for c in o.state.position_m]
                                 for sid, o in sorted(observer.states().items())},
             "lost": sorted(observer.lost()),
+            "faults": list(self.faults.events),
         }

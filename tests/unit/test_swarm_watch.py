@@ -41,8 +41,9 @@ def test_convergence_must_hold_and_needs_every_vehicle():
     assert watch.converged_at_s == 15.0
 
 
-def state(sysid, position, t=1.0, active=True, faulty=False):
-    return SimpleNamespace(sysid=sysid, position_m=position, time_s=t, active=active, faulty=faulty)
+def state(sysid, position, t=1.0, active=True, faulty=False, motor_failed=(False,) * 6, mode="formation"):
+    return SimpleNamespace(sysid=sysid, position_m=position, time_s=t, active=active, faulty=faulty,
+                           motor_failed=motor_failed, mode=mode)
 
 
 class FakeObserver:
@@ -100,3 +101,26 @@ def test_the_clock_lag_counts_only_once_the_scenario_runs():
     assert watch.clock.lags_s == {1: [pytest.approx(0.5), pytest.approx(0.1)]}
     assert (watch.clock.first_s[1], watch.clock.last_s[1]) == (0.5, 0.9)
     assert watch.members is None and watch.convergence is None
+
+
+def test_the_fault_log_tells_motor_failures_reconfigurations_rejoins_and_losses_in_order():
+    watch = SwarmWatch(load_scenario("six-agents"))
+    observer = FakeObserver()
+    observer.send(*(state(i, (float(i), 0.0, 5.0)) for i in range(1, 7)))
+    observer.send(state(9, (9.0, 0.0, 0.0), active=False, mode="hold"))     # never active: starting
+    watch.step(observer, now_s=1.0)
+    assert watch.faults.events == []
+    failed = (True,) + (False,) * 5
+    observer.send(state(4, (4.0, 0.0, 5.0), t=20.0, motor_failed=failed, faulty=True))
+    observer.send(state(4, (4.0, 0.0, 5.0), t=20.1, motor_failed=failed, faulty=True, active=False, mode="land"))
+    watch.step(observer, now_s=20.1)
+    observer.gone = {2: 30.0}
+    watch.step(observer, now_s=30.0)
+    observer.send(state(4, (4.0, 0.0, 5.0), t=40.0, motor_failed=failed))
+    watch.step(observer, now_s=40.0)
+    kinds = [(e["sysid"], e["kind"]) for e in watch.faults.events]
+    assert kinds == [(4, "motor-failure"), (4, "left-formation"), (2, "lost"), (4, "rejoined")]
+    assert watch.faults.events[0]["motors"] == [1] and watch.faults.events[0]["at_s"] == 20.0
+    assert "reconfigures to 5 vehicles" in watch.faults.events[1]["text"]
+    assert len(watch.faults.take_new()) == 4 and watch.faults.take_new() == []
+    assert watch.summary(observer)["faults"] == watch.faults.events
