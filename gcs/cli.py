@@ -40,6 +40,9 @@ def _rejected_text(link) -> str:
     return f"; {counts.rejected} signed frame(s) rejected ({reasons}){hint}"
 
 
+NOT_RUNNING_HINT = " (is a swarm running? start one with `swarm-sitl up`)"
+
+
 def _targets(link, args) -> list[int] | int:
     """The sysids to command, or an exit code (after printing why)."""
     host, port = link.listen
@@ -47,7 +50,7 @@ def _targets(link, args) -> list[int] | int:
         heard = link.wait_for_vehicles(args.timeout, None, settle_s=ALL_SETTLE_S)
         if not heard:
             return _error(f"no vehicle heard on {host}:{port} within {args.timeout:g} s"
-                          f"{_rejected_text(link)}", EXIT_NOT_HEARD)
+                          f"{_rejected_text(link) or NOT_RUNNING_HINT}", EXIT_NOT_HEARD)
         return heard
     heard = link.wait_for_vehicles(args.timeout, {args.sysid}, settle_s=0.3)
     if args.sysid not in heard:
@@ -183,7 +186,7 @@ def _run_status(args) -> int:
         if not records:
             host, port = link.listen
             return _error(f"no vehicle heard on {host}:{port} within {max(args.wait, args.timeout):g} s"
-                          f"{_rejected_text(link)}", EXIT_NOT_HEARD)
+                          f"{_rejected_text(link) or NOT_RUNNING_HINT}", EXIT_NOT_HEARD)
         document = snapshot(records, link.clock(), link.listen, signing=link.signing_summary(),
                             origin=tuple(args.origin))
     if args.json:

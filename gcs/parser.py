@@ -1,6 +1,6 @@
 """``swarm-gcs``: the swarm's ground station on one UDP socket.
 
-Usage (global options go before the subcommand)::
+Usage (global options go before or after the subcommand)::
 
     swarm-gcs [--listen HOST:PORT] [--timeout S] [--retries N] [--ack-timeout S]
               [--log-level LEVEL] SUBCOMMAND
@@ -82,32 +82,44 @@ def _add_target(p: argparse.ArgumentParser) -> None:
     group.add_argument("--all", action="store_true", help="every vehicle heard")
 
 
+def _add_globals(p: argparse.ArgumentParser, suppress: bool = False, *, listen: bool = True) -> None:
+    """The global options. With ``suppress`` (on each subcommand, so that they may also
+    come after it, ``swarm-gcs status --listen X``) they have no default: only an option
+    given there overrides the one given (or defaulted) before the subcommand."""
+    def add(*flags, **kw):
+        if suppress:
+            kw["default"] = argparse.SUPPRESS
+        if listen or "--listen" not in flags:
+            p.add_argument(*flags, **kw)
+    add("--listen", type=udp_address, default=("0.0.0.0", 14550), metavar="HOST:PORT",
+        help="UDP address to listen on (udpin), where the vehicles stream (default 0.0.0.0:14550)")
+    add("--timeout", type=positive_number, default=3.0, metavar="S",
+        help="seconds to wait for the vehicle(s) to be heard (default 3)")
+    add("--retries", type=int, default=3, metavar="N",
+        help="times a command is sent before giving up (default 3)")
+    add("--ack-timeout", type=positive_number, default=1.0, metavar="S",
+        help="seconds to wait for each COMMAND_ACK (default 1)")
+    add("--vehicles", type=udp_address, default=("127.0.0.1", 14540), metavar="HOST:BASE",
+        help="the vehicles' host and --mavlink-base: vehicle i+1 answers on "
+             "HOST:18570+i (shifted by BASE-14540); used when the listen address is "
+             "taken or with --direct (default 127.0.0.1:14540)")
+    add("--direct", action="store_true",
+        help="never bind the listen address: talk to each vehicle's own port (see --vehicles)")
+    add("--probe", type=sysid, default=16, metavar="N",
+        help="with --all or status in direct mode: contact sysids 1..N (default 16)")
+    add("--origin", type=origin, default=DEFAULT_ORIGIN, metavar="LAT,LON,ALT",
+        help="the swarm frame's geodetic origin, as the vehicles' --origin: positions "
+             "from GLOBAL_POSITION_INT are shown around it (default %s,%s,%s)" % DEFAULT_ORIGIN)
+    add("--source-system", type=sysid, default=255, metavar="ID",
+        help="the GCS's own MAVLink sysid (default 255)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="swarm-gcs", description="Ground station for a swarm-sitl swarm (MAVLink 2 over UDP).",
         epilog="Exit status: 0 ok, 1 refused, 2 bad arguments, 3 vehicle not heard, "
                "4 no COMMAND_ACK, 5 local error (socket/file).")
-    parser.add_argument("--listen", type=udp_address, default=("0.0.0.0", 14550), metavar="HOST:PORT",
-                        help="UDP address to listen on (udpin), where the vehicles stream (default 0.0.0.0:14550)")
-    parser.add_argument("--timeout", type=positive_number, default=3.0, metavar="S",
-                        help="seconds to wait for the vehicle(s) to be heard (default 3)")
-    parser.add_argument("--retries", type=int, default=3, metavar="N",
-                        help="times a command is sent before giving up (default 3)")
-    parser.add_argument("--ack-timeout", type=positive_number, default=1.0, metavar="S",
-                        help="seconds to wait for each COMMAND_ACK (default 1)")
-    parser.add_argument("--vehicles", type=udp_address, default=("127.0.0.1", 14540), metavar="HOST:BASE",
-                        help="the vehicles' host and --mavlink-base: vehicle i+1 answers on "
-                             "HOST:18570+i (shifted by BASE-14540); used when the listen address is "
-                             "taken or with --direct (default 127.0.0.1:14540)")
-    parser.add_argument("--direct", action="store_true",
-                        help="never bind the listen address: talk to each vehicle's own port (see --vehicles)")
-    parser.add_argument("--probe", type=sysid, default=16, metavar="N",
-                        help="with --all or status in direct mode: contact sysids 1..N (default 16)")
-    parser.add_argument("--origin", type=origin, default=DEFAULT_ORIGIN, metavar="LAT,LON,ALT",
-                        help="the swarm frame's geodetic origin, as the vehicles' --origin: positions "
-                             "from GLOBAL_POSITION_INT are shown around it (default %s,%s,%s)" % DEFAULT_ORIGIN)
-    parser.add_argument("--source-system", type=sysid, default=255, metavar="ID",
-                        help="the GCS's own MAVLink sysid (default 255)")
+    _add_globals(parser)
     add_log_level_argument(parser)
     add_signing_arguments(
         parser, unsigned=False,
@@ -150,14 +162,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="new formation radius, metres > 0 (default: keep the current one)")
 
     p = sub.add_parser("inject-failure", help="MAV_CMD_INJECT_FAILURE on one motor")
-    p.add_argument("--sysid", type=sysid, required=True)
+    p.add_argument("--sysid", type=sysid, required=True, metavar="I",
+                   help="the vehicle whose motor fails (its MAVLink system id, 1..255)")
     p.add_argument("--motor", type=motor, required=True, help="1..6")
     p.add_argument("--thrust", type=thrust_left, default=None, metavar="F",
                    help="fraction of thrust left, 0 <= F < 1 (default 0: motor off)")
     p.add_argument("--at", type=nonnegative_number, default=None, metavar="T",
                    help="send when the vehicle's clock (swarm time) reaches T seconds")
     p = sub.add_parser("clear-failure", help="clear injected motor failures")
-    p.add_argument("--sysid", type=sysid, required=True)
+    p.add_argument("--sysid", type=sysid, required=True, metavar="I",
+                   help="the vehicle to repair (its MAVLink system id, 1..255)")
     p.add_argument("--motor", type=motor, default=None, help="1..6 (default: all motors)")
 
     p = sub.add_parser("record", help="write everything heard to a .tlog")
@@ -180,6 +194,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dpi", type=checked(integer, lambda v: 20 <= v <= 600, "dpi must be 20..600"),
                    default=110, help="resolution of the PNGs (default 110)")
     _add_web(sub)
+    for name, subparser in sub.choices.items():     # global options after the subcommand too
+        _add_globals(subparser, suppress=True, listen=name != "web")   # web: --listen is HTTP
     return parser
 
 

@@ -10,6 +10,7 @@ with status 2, never a traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 
@@ -97,15 +98,21 @@ def run_bench_command(args: argparse.Namespace) -> int:
     except ScenarioError as exc:
         raise UserError(f"bench: --scenario: {exc}") from None
 
+    bar = _progress_bar(args.runs) if sys.stderr.isatty() else None
+
     def progress(k, run):
         if not args.json:
             t = "not converged" if run.converged_at_s is None else f"converged at {run.converged_at_s:.1f} s"
-            print(f"run {k + 1}/{args.runs} (seed {args.seed + k}): {t}", file=sys.stderr)
+            line = f"run {k + 1}/{args.runs} (seed {args.seed + k}): {t}"
+            bar.console.print(line, markup=False, highlight=False) if bar else print(line, file=sys.stderr)
+        if bar is not None:
+            bar.advance(bar.task_ids[0])
 
     try:
-        result, runs = bench.run_bench(scenario, runs=args.runs, seed=args.seed,
-                                       algorithm=args.algorithm, duration_s=args.duration,
-                                       dynamics=args.dynamics, on_run=progress)
+        with bar if bar is not None else contextlib.nullcontext():
+            result, runs = bench.run_bench(scenario, runs=args.runs, seed=args.seed,
+                                           algorithm=args.algorithm, duration_s=args.duration,
+                                           dynamics=args.dynamics, on_run=progress)
     except ValueError as exc:
         raise UserError(f"bench: {exc}") from None
     written = []
@@ -127,6 +134,16 @@ def run_bench_command(args: argparse.Namespace) -> int:
     return 0
 
 
+def _progress_bar(runs: int):
+    """A rich progress bar of the runs on stderr (a terminal only), with elapsed and ETA."""
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn, TimeRemainingColumn
+    bar = Progress("bench", BarColumn(), MofNCompleteColumn(), "runs", TimeElapsedColumn(), "eta",
+                   TimeRemainingColumn(), console=Console(stderr=True), transient=True)
+    bar.add_task("runs", total=runs)
+    return bar
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
@@ -138,6 +155,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"swarm-sitl: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
+        print("swarm-sitl: interrupted", file=sys.stderr)
         return 130
 
 
