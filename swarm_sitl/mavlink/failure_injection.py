@@ -54,7 +54,9 @@ def inject_failure(ctx: EndpointContext, args: CommandArgs, sender: Sender) -> O
     if unit == dialect.FAILURE_UNIT_SYSTEM_MOTOR:
         return _motor_failure(ctx, args, ftype)
     inject = getattr(ctx.vehicle, "inject_failure", None)
-    if inject is None or not (math.isfinite(unit) and math.isfinite(ftype)):
+    if not (math.isfinite(unit) and math.isfinite(ftype) and unit == int(unit) and ftype == int(ftype)):
+        return Outcome.denied(f"failure unit {unit!r} and type {ftype!r} must be integers")
+    if inject is None:
         outcome = unsupported(f"failure unit {unit:g} type {ftype:g} not supported")
     else:
         value = args.p(5)

@@ -198,3 +198,15 @@ def test_the_geofence_bit_is_cleared_on_a_breach():
     ap.params.set("GF_ACTION", 1)                 # warn only
     ap.run_for(0.1)
     assert not healthy(ep, "MAV_SYS_STATUS_GEOFENCE")
+
+
+def test_a_repaired_battery_reading_is_healthy_again_and_a_fractional_type_is_denied():
+    ap, ep = flying_endpoint()
+    ap.params.set("COM_LOW_BAT_ACT", 0)           # warn only
+    inject(ep, 100, 4, 0.8)
+    ap.run_for(0.2)
+    assert not healthy(ep, "MAV_SYS_STATUS_SENSOR_BATTERY")
+    inject(ep, 100, 0)
+    ap.run_for(0.2)
+    assert healthy(ep, "MAV_SYS_STATUS_SENSOR_BATTERY") and ap.failsafes.battery_level == 0
+    assert inject(ep, 4, 1.5) == DENIED

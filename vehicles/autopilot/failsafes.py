@@ -80,6 +80,8 @@ class Failsafes:
                 int(kind) == FailureType.OK or int(kind) in SUPPORTED[FailureUnit(int(unit))])
             return Outcome(CommandResult.DENIED if simulated else CommandResult.UNSUPPORTED, problem)
         u, k = FailureUnit(int(unit)), FailureType(int(kind))
+        if u is U.BATTERY and k is FailureType.OK:
+            self.battery_level = 0              # a repaired reading: the level is found afresh
         if u in (U.GYRO, U.ACCEL) and not isinstance(self.ap.fdi.imu, FaultyImu):
             self.ap.fdi.imu = FaultyImu(self.ap.fdi.imu, self.faults)
         self.ap.event(Severity.INFO, f"failure injected: {unit_name(u)} {k.name}" if k is not FailureType.OK
