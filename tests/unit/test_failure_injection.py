@@ -210,3 +210,12 @@ def test_a_repaired_battery_reading_is_healthy_again_and_a_fractional_type_is_de
     ap.run_for(0.2)
     assert healthy(ep, "MAV_SYS_STATUS_SENSOR_BATTERY") and ap.failsafes.battery_level == 0
     assert inject(ep, 4, 1.5) == DENIED
+
+
+def test_an_imu_at_rest_after_landing_is_not_declared_stuck():
+    ap, ep = flying_endpoint()
+    inject(ep, 1, 4)                               # accel WRONG: lands and disarms
+    assert ap.run_for(20.0, until=lambda a: not a.armed)
+    ap.run_for(2.0)                                # resting: no new IMU samples
+    texts = [e.text for e in ap.drain_events()]
+    assert not any("gyro failure" in t for t in texts), texts

@@ -58,6 +58,7 @@ class Failsafes:
         self._bad_since: dict[FailureUnit, float] = {}
         self._repeats = {U.GYRO: 0, U.ACCEL: 0}
         self._last_imu: dict[FailureUnit, tuple] = {}
+        self._imu_at: dict[FailureUnit, float] = {}     # time of the IMU sample last checked
         self._readings: dict[FailureUnit, object] = {}
         self._gcs_heard_at: float | None = None
         self.link_lost = False
@@ -139,8 +140,9 @@ class Failsafes:
         st = ap.vehicle.estimate()
         if u in (U.GYRO, U.ACCEL):
             imu = ap.fdi.imu
-            if not isinstance(imu, FaultyImu) or imu.last is None:
-                return None, None, False
+            if not isinstance(imu, FaultyImu) or imu.last is None or imu.last.time_s == self._imu_at.get(u):
+                return None, None, False        # no new sample (e.g. at rest, the FDI not stepped)
+            self._imu_at[u] = imu.last.time_s
             name = "gyro" if u is U.GYRO else "accel"
             stale = imu.stale_gyro if u is U.GYRO else imu.stale_accel
             return getattr(imu.last_clean, name), (None if stale else getattr(imu.last, name)), True
