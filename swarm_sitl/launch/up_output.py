@@ -16,6 +16,8 @@ def print_report(report: dict) -> None:
     verdict = (f"converged at t = {report['convergence_time_s']:.1f} s (held {report['hold_s']:g} s"
                + ("" if since is None else f"; {since:.1f} s after formation flight began") + ")"
                if report["converged"] else f"NOT converged by t = {report['ended_at_s']:.1f} s")
+    if report["interrupted"] and not report["converged"]:
+        verdict = f"interrupted at t = {report['ended_at_s']:.1f} s (Ctrl-C), before converging"
     if report["died"]:
         formed = ("the others formed at t = "
                   f"{report['convergence_time_s']:.1f} s" if report["formation_converged"]
@@ -31,6 +33,10 @@ def print_report(report: dict) -> None:
         print(f"  sysid {sysid}: x={pos[0]:8.2f} y={pos[1]:8.2f} z={pos[2]:6.2f} m (ENU)")
     if report["lost"]:
         print(f"lost: {report['lost']}")
+    faults = report.get("faults") or []
+    print(f"faults: {len(faults) or 'none'}")
+    for fault in faults:
+        print(f"  t = {fault['at_s']:.1f} s: {fault['text']}")
 
 
 def table(run, observer):

@@ -70,6 +70,11 @@ class Safety:
         self._cached: dict[str, object] = {}    # limits, speeds, cylinder: until a param changes
         ap.params.subscribe(lambda name, value: self._cached.clear())
 
+    @property
+    def fence_breached(self) -> bool:
+        """The vehicle is outside the geofence now (as last checked, armed)."""
+        return self._fence_breached
+
     def geofence_violation(self, position) -> str:
         """Why ``position`` (ENU m) is outside the geofence (cylinder or zones), or ""."""
         problem = self.cylinder_violation(position)
@@ -204,6 +209,11 @@ class Safety:
         violation = self.geofence_violation(ap.position)
         if violation:
             return f"outside geofence: {violation}"
+        f = ap.failsafes
+        if f.declared:
+            return f"{', '.join(f.unhealthy())} failed"
+        if f.battery_level >= 2:
+            return f"battery {f.remaining:.0%}: below BAT_CRIT_THR"
         return ""
 
     def flying_problem(self) -> str:
