@@ -2,6 +2,7 @@
 
     python -m swarm_sitl.bus.router --listen tcp/127.0.0.1:7447 \\
         [--auth-users FILE --swarm NAME] [--log-level LEVEL]
+        [--mesh-id N --connect tcp/OTHER:7447 ... --mesh-credentials FILE]
 
 Opens a ``mode: "router"`` session (multicast scouting off, short lease), prints one JSON
 line ``{"event": "ready", "listen": [...], "auth": "usrpwd" | "none"}`` once it is
@@ -11,6 +12,12 @@ already in use or a bad users file is a one-line error and exit code 2.
 ``--auth-users FILE`` (a Zenoh user/password dictionary, :mod:`swarm_sitl.bus.credentials`)
 admits only its users and enforces the swarm's access control: ``vehicle-N`` publishes as
 N only, every other user only reads. Without it the bus is open, with a warning on stderr.
+
+A mesh of routers (one swarm across hosts, :mod:`swarm_sitl.bus.mesh`): ``--mesh-id N``
+gives this router its mesh Zenoh id, ``--connect`` opens Zenoh's own router-to-router links
+to the other hosts' routers (retried for ever, re-opened after a cut), presenting the user
+``mesh`` of ``--mesh-credentials``; the access control lets the mesh routers relay every
+vehicle's keys of the swarm.
 """
 from __future__ import annotations
 
@@ -26,7 +33,8 @@ import zenoh
 from swarm_sitl.common.lifeline import stop_with_launcher
 from swarm_sitl.common.logs import add_log_level_argument, configure_logging
 from .config import BusConfigError, DEFAULT_ROUTER, check_endpoint, check_swarm_name, session_config
-from .credentials import CredentialsError, access_control, read_usernames
+from .credentials import ClientAuth, CredentialsError, access_control, read_usernames
+from .mesh import mesh_access_control, mesh_config
 
 OPEN_WARNING = ("WARNING: the bus is open (no --auth-users): anyone who reaches {listen} can "
                 "publish states, fault reports and liveliness tokens for any vehicle")
@@ -42,12 +50,25 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                              "users may join; needs --swarm (default: an open bus)")
     parser.add_argument("--swarm", help="with --auth-users: the swarm whose keys the access "
                                         "control covers")
+    parser.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                        help="another router of the swarm's mesh to link to, repeatable")
+    parser.add_argument("--mesh-id", type=int, default=None, metavar="N",
+                        help="this router's id in the mesh, 1..255 (the first sysid of its slice)")
+    parser.add_argument("--mesh-credentials", metavar="FILE",
+                        help="with --connect and --auth-users: the 'mesh' user's 'user:password' "
+                             "this router presents to the routers it connects to")
     add_log_level_argument(parser)
     args = parser.parse_args(argv)
     args.listen = args.listen or [DEFAULT_ROUTER]
     try:
-        for endpoint in args.listen:
+        for endpoint in args.listen + args.connect:
             check_endpoint(endpoint)
+        if args.mesh_id is not None and not 1 <= args.mesh_id <= 255:
+            parser.error(f"--mesh-id {args.mesh_id}: expected 1..255")
+        if (args.connect or args.mesh_credentials) and args.mesh_id is None:
+            parser.error("--connect and --mesh-credentials need --mesh-id N")
+        if args.auth_users and args.connect and not args.mesh_credentials:
+            parser.error("--connect on an authenticated bus needs --mesh-credentials FILE")
         if args.auth_users and not args.swarm:
             parser.error("--auth-users needs --swarm NAME")
         if args.swarm is not None:
@@ -58,12 +79,20 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 
 def router_config(args: argparse.Namespace) -> zenoh.Config:
-    """The router session's config; raises CredentialsError on a bad users file."""
+    """The router session's config; raises CredentialsError on a bad users or mesh
+    credentials file."""
+    mesh = getattr(args, "mesh_id", None) is not None
     if not args.auth_users:
-        return session_config("router", listen=tuple(args.listen))
-    users = read_usernames(args.auth_users)
-    return session_config("router", listen=tuple(args.listen), users_file=args.auth_users,
-                          access_control=access_control(args.swarm, users))
+        config = session_config("router", listen=tuple(args.listen))
+    else:
+        users = read_usernames(args.auth_users)
+        acl = access_control(args.swarm, users)
+        config = session_config("router", listen=tuple(args.listen), users_file=args.auth_users,
+                                access_control=mesh_access_control(acl, args.swarm) if mesh else acl)
+    if mesh:
+        auth = ClientAuth.from_file(args.mesh_credentials) if args.mesh_credentials else None
+        mesh_config(config, args.swarm or "default", args.mesh_id, args.connect, auth)
+    return config
 
 
 def listen_error(listen: list[str], text: str) -> str:
@@ -97,6 +126,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         print(json.dumps({"event": "ready", "listen": args.listen, "zid": str(session.zid()),
+                          "connect": args.connect,
                           "auth": "usrpwd" if args.auth_users else "none"}), flush=True)
         while not stop.wait(0.5):
             pass

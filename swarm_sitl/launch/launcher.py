@@ -37,10 +37,12 @@ from pathlib import Path
 from typing import Any, Callable
 
 from swarm_sitl.bus import ClientAuth, SwarmCredentials, SwarmObserver
+from swarm_sitl.bus.credentials import DEFAULT_READERS
 from swarm_sitl.common.clock import ScaledClock
 from swarm_sitl.launch.children import ChildProcess, StartupError, exit_reason
 from swarm_sitl.launch.fleet import Fleet
 from swarm_sitl.launch.options import router_argv, swarm_signing, vehicle_argv, web_argv
+from swarm_sitl.launch import slice as mesh_slice
 from swarm_sitl.launch.watch import SwarmWatch
 from swarm_sitl.mavlink.signing import SigningError, describe
 
@@ -59,6 +61,11 @@ def run_up(args: argparse.Namespace) -> int:
     try:
         args.signing = swarm_signing(args)
     except SigningError as exc:           # names the option and the file/variable, never the key
+        print(f"swarm-sitl up: {exc}", file=sys.stderr)
+        return 2
+    try:
+        mesh_slice.check_slice(args.sysids or [], [v.sysid for v in scenario.vehicles], scenario.name)
+    except ValueError as exc:
         print(f"swarm-sitl up: {exc}", file=sys.stderr)
         return 2
     try:
@@ -94,8 +101,10 @@ class UpRun:
     def __init__(self, args: argparse.Namespace, scenario) -> None:
         self.args = args
         self.scenario = scenario
-        self.sysids = [v.sysid for v in scenario.vehicles]
-        self.router_endpoint = f"tcp/127.0.0.1:{args.router_port}"
+        self.roster = [v.sysid for v in scenario.vehicles]          # the whole swarm
+        self.sysids = args.sysids or self.roster                       # started on this host
+        self.mesh = mesh_slice.is_mesh(args)
+        self.router_listen, self.router_endpoint = mesh_slice.router_endpoints(args)
         self.log_dir = Path(args.log_dir or tempfile.mkdtemp(prefix="swarm-sitl-up-"))
         self.fleet = Fleet(self.log_dir)
         self.vehicles: dict[int, ChildProcess] = {}
@@ -158,13 +167,18 @@ class UpRun:
 
     async def _start(self) -> SwarmObserver:
         started = time.monotonic()
-        epoch = started + self.args.start_delay
+        epoch_unix = (time.time() + self.args.start_delay if self.args.epoch is None
+                      else self.args.epoch)
+        epoch = mesh_slice.monotonic_epoch(epoch_unix)
         self.clock = ScaledClock(self.args.speedup, epoch)
         forking = self.args.spawn == "fork"
         if forking:                    # it imports while the router starts
             await self.fleet.start_forkserver()
         creds = self._bus_credentials()
-        router = await self.fleet.start("router", router_argv(self.args, self.router_endpoint, creds))
+        argv = router_argv(self.args, self.router_listen, creds)
+        if self.mesh:
+            argv += mesh_slice.mesh_router_argv(self.args, self.sysids, creds)
+        router = await self.fleet.start("router", argv)
         # The vehicles start at once, beside the router: each keeps retrying until it joins,
         # so waiting for the router first would only add its start-up time to theirs.
         for sysid in self.sysids:
@@ -178,12 +192,13 @@ class UpRun:
         self.flying_from_s = max(0.0, self.clock.now())   # every vehicle's physics is running
         self._emit({"event": "up", "scenario": self.scenario.name, "swarm": self.args.swarm,
                     "router": self.router_endpoint, "router_pid": self.fleet.children[0].pid,
-                    "speedup": self.args.speedup, "epoch": epoch,
+                    "speedup": self.args.speedup, "epoch": epoch, "epoch_unix": epoch_unix,
+                    "roster": self.roster, "join": self.args.join,
                     "ready_after_s": round(time.monotonic() - started, 3),
                     "log_dir": str(self.log_dir),
                     "signing": describe(getattr(self.args, "signing", None)),
                     "bus_auth": self.args.bus_auth,
-                    "bus_reader_credentials": None if creds is None else str(creds.readers["reader"]),
+                    "bus_reader_credentials": None if creds is None else str(creds.readers.get("reader")),
                     "vehicles": [{"sysid": s, "mavlink": self.endpoints[s], "pid": self.vehicles[s].pid}
                                  for s in self.sysids]})
         if self.args.web is not None:            # swarm-gcs web, stopped with the vehicles
@@ -191,7 +206,9 @@ class UpRun:
             (event,) = await self.fleet.wait_ready([web], 30.0)
             self._emit({"event": "web", "url": event.get("url"), "pid": web.pid},
                        text=f"web view: {event.get('url')}")
-        observer = SwarmObserver(self.args.swarm, self.router_endpoint, roster=self.sysids,
+        if self.mesh:
+            self._say(f"swarm epoch {epoch_unix!r} (UNIX time): give the other hosts --epoch {epoch_unix!r}")
+        observer = SwarmObserver(self.args.swarm, self.router_endpoint, roster=self.roster,
                                  clock=self.clock, auth=None if creds is None
                                  else ClientAuth.from_file(creds.readers["observer"]))
         await _in_daemon_thread(lambda: observer.open(timeout_s=10.0))
@@ -205,9 +222,15 @@ class UpRun:
                   f"{self.router_endpoint} can publish states and faults for any vehicle",
                   file=sys.stderr, flush=True)
             return None
+        if self.args.credentials is not None:           # one set shared by every host: kept
+            try:
+                return mesh_slice.load_credentials(self.args.credentials, self.sysids, self.mesh)
+            except ValueError as exc:
+                raise StartupError(str(exc)) from None
         try:
             directory = tempfile.mkdtemp(prefix="bus-auth-", dir=self.log_dir)
-            self.bus_credentials = SwarmCredentials.create(directory, self.sysids)
+            self.bus_credentials = SwarmCredentials.create(
+                directory, self.roster, mesh_slice.MESH_READERS if self.mesh else DEFAULT_READERS)
         except (OSError, ValueError) as exc:         # full disk, read-only log dir
             raise StartupError(f"cannot write the bus credentials in {self.log_dir}: {exc}") from None
         return self.bus_credentials
@@ -230,7 +253,7 @@ class UpRun:
                 if live is not None:
                     live.update(self._table(observer))
                 elif not printed and not self.args.json and (
-                        set(observer.states()) >= set(self.sysids) or now > 5.0):
+                        set(observer.states()) >= set(self.roster) or now > 5.0):
                     from rich.console import Console
                     Console(width=max(120, Console().width)).print(self._table(observer))
                     printed = True
@@ -341,7 +364,7 @@ class UpRun:
                                else f" - router DIED: {router['reason']}"))
         for column in ("sysid", "MAVLink", "pid", "state", "mode", "armed", "x", "y", "z"):
             table.add_column(column, justify="right" if column in ("x", "y", "z") else "left")
-        for sysid in self.sysids:
+        for sysid in self.roster:
             child = self.vehicles.get(sysid)
             observed = states.get(sysid)
             exit = self._exit_of(child.name) if child else None

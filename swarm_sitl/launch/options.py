@@ -22,6 +22,7 @@ from swarm_sitl.bus.config import check_swarm_name
 from swarm_sitl.common.argtypes import (checked, format_host_port, from_validator, host_port_or_none, number,
                                         parse_host_port, port, positive_number)
 from swarm_sitl.common.logs import add_log_level_argument
+from swarm_sitl.launch.slice import add_slice_arguments
 from swarm_sitl.mavlink.signing import SigningConfig
 from swarm_sitl.mavlink.signing_options import add_signing_arguments, signing_from_args
 
@@ -97,6 +98,7 @@ def add_up_arguments(parser: argparse.ArgumentParser) -> None:
                         metavar="HOST:PORT",
                         help="also start 'swarm-gcs web' on HOST:PORT (default 127.0.0.1:8080), which "
                              "talks to the vehicles' own servers and leaves --gcs free")
+    add_slice_arguments(parser)
     add_signing_arguments(
         parser.add_argument_group("MAVLink 2 signing of every vehicle (off unless a key is given; "
                                   "see docs/ground-stations.md)"),
