@@ -1,7 +1,10 @@
 # The six-agents swarm as containers (docs/architecture.md, "Processes and what flows between them"): a star around the
 # Zenoh router service, one service per vehicle, a ground station, one network.
 #
-#   docker compose up --build          # router, six vehicles, the gcs monitor
+# Rendered by `swarm-sitl compose --vehicles 6` (docs/command-line.md): edit the generator,
+# not this file.
+#
+#   docker compose up --build          # router, the vehicles, the gcs monitor
 #   docker compose run --rm gcs swarm-gcs --listen 0.0.0.0:14550 status
 #
 # Ports follow PX4 SITL's multi-vehicle convention (docs/mavlink.md; i = sysid - 1): each

@@ -3,6 +3,7 @@
 Subcommands:
   bench  the Table 4.5 experiment in-process (this module, :mod:`swarm_sitl.offline.bench`)
   up     the networked swarm on localhost (delegated to :mod:`swarm_sitl.launch.launcher`)
+  compose  docker-compose.yml for N vehicles on one or several hosts (:mod:`swarm_sitl.launch.compose`)
 
 User errors (a bad scenario, an unknown algorithm, ...) print one line to stderr and exit
 with status 2, never a traceback.
@@ -28,7 +29,7 @@ def build_parser(with_up_options: bool = True) -> argparse.ArgumentParser:
     ``with_up_options``, so ``bench`` works even when the launcher cannot be imported."""
     parser = argparse.ArgumentParser(
         prog="swarm-sitl", description="Networked hexarotor swarm emulator (MAVLink SITL style).")
-    sub = parser.add_subparsers(dest="command", metavar="{bench,up}")
+    sub = parser.add_subparsers(dest="command", metavar="{bench,up,compose}")
     sub.required = True
 
     bench = sub.add_parser(
@@ -59,6 +60,13 @@ def build_parser(with_up_options: bool = True) -> argparse.ArgumentParser:
         from swarm_sitl.launch.options import add_up_arguments
         add_up_arguments(up)                  # with --log-level
     up.set_defaults(handler=run_up_command)
+    compose = sub.add_parser("compose", help="print docker-compose.yml for N vehicles (one host or "
+                                             "one slice per host)",
+                             description="Render docker-compose.yml for vehicles 1..N, all on one "
+                                         "host or one slice (router + vehicles) per host.")
+    from swarm_sitl.launch.compose import add_compose_arguments, run_compose
+    add_compose_arguments(compose)
+    compose.set_defaults(handler=run_compose)
     return parser
 
 

@@ -15,7 +15,9 @@ host); without it the run makes fresh ones for the whole roster, usable on this 
 from __future__ import annotations
 
 import argparse
+import os
 import re
+import sys
 import time
 from pathlib import Path
 
@@ -145,3 +147,28 @@ def router_endpoints(args: argparse.Namespace) -> tuple[str, str]:
     host = {"0.0.0.0": "127.0.0.1", "": "127.0.0.1", "::": "::1"}.get(bind, bind)
     wrap = (lambda h: f"[{h}]") if ":" in bind else (lambda h: h)
     return f"tcp/{wrap(bind)}:{args.router_port}", f"tcp/{wrap(host)}:{args.router_port}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m swarm_sitl.launch.slice --epoch-unix E -- swarm-vehicle ...``: exec the
+    vehicle with ``--epoch`` = this host's monotonic reading of UNIX time E (compose on
+    several hosts, where no launcher converts it)."""
+    parser = argparse.ArgumentParser(prog="python -m swarm_sitl.launch.slice")
+    parser.add_argument("--epoch-unix", required=True, metavar="UNIX_S")
+    parser.add_argument("command", nargs=argparse.REMAINDER)
+    args = parser.parse_args(argv)
+    command = args.command[1:] if args.command[:1] == ["--"] else args.command
+    if not command:
+        parser.error("give the vehicle's command after --")
+    try:
+        epoch_unix = number(args.epoch_unix)
+    except argparse.ArgumentTypeError:
+        print(f"swarm_sitl.launch.slice: --epoch-unix {args.epoch_unix!r}: expected the swarm's "
+              "UNIX time (SWARM_EPOCH, the same on every host)", file=sys.stderr)
+        return 2
+    os.execvp(command[0], [*command, "--epoch", repr(monotonic_epoch(epoch_unix))])
+    return 0        # not reached
+
+
+if __name__ == "__main__":
+    sys.exit(main())
