@@ -12,9 +12,15 @@ Inside the namespaces the compose defaults are used (router 7447, the default MA
 block: local 14580+i and 18570+i, GCS 14550): each namespace has its own port space, so these never collide with the host's or
 another run's.
 
+:class:`Hosts` is the multi-host variant (README, "One swarm across several hosts"): one
+namespace per *host* (``h1``, ``h2`` ...) on the same kind of bridge, each running a whole
+``swarm-sitl up`` slice with its own router; cutting a host's veth cuts its links to every
+other host.
+
 Also runnable: ``python -m tests.integration.netns observe ...`` runs a SwarmObserver (from
 inside a namespace, with ``--bus-credentials FILE`` on an authenticated bus) and prints
-JSON lines: ready, converged, lost.
+JSON lines: ready, converged, lost; with ``--reform`` also back (a lost vehicle's token
+returned) and a converged line for every new formation (each time the lost set changes).
 """
 from __future__ import annotations
 
@@ -27,6 +33,7 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 import uuid
 from dataclasses import dataclass, field
 
@@ -158,6 +165,22 @@ class Topology:
         self.created.clear()
 
 
+def host_address(index: int) -> str:
+    if not 1 <= index <= 50:
+        raise ValueError(f"host {index}: expected 1..50")
+    return f"{SUBNET}.{100 + index}"
+
+
+@dataclass
+class Hosts(Topology):
+    """Hub + bridge and one namespace per host ``h1`` .. ``hN`` (no router/gcs/vehicle ones)."""
+
+    hosts: int = 3
+
+    def addresses(self) -> dict[str, str]:
+        return {f"h{i}": host_address(i) for i in range(1, self.hosts + 1)}
+
+
 # ---------------------------------------------------------------- observer entry point
 
 def _observe(args: argparse.Namespace) -> int:
@@ -172,6 +195,7 @@ def _observe(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     clock = ScaledClock(args.speedup, args.epoch)
     watch = SwarmWatch(scenario, args.hold)
+    from swarm_sitl.launch.watch import ConvergenceWatch
     emit = lambda obj: print(json.dumps(obj), flush=True)  # noqa: E731
     from swarm_sitl.bus import ClientAuth
     auth = None if args.bus_credentials is None else ClientAuth.from_file(args.bus_credentials)
@@ -179,17 +203,32 @@ def _observe(args: argparse.Namespace) -> int:
         emit({"event": "ready"})
         reported_converged = False
         reported_lost: set[int] = set()
+        phase, phase_from_s = 0, clock.now()
+        next_snapshot = time.monotonic()
         while not stop.wait(0.01):
+            if args.snapshot_every and time.monotonic() >= next_snapshot:
+                next_snapshot += args.snapshot_every
+                emit({"event": "positions", "t_s": clock.now(), "lost": sorted(observer.lost()),
+                      "positions": {s: [round(c, 2) for c in o.state.position_m]
+                                    for s, o in sorted(observer.states().items())}})
             converged = watch.step(observer, clock.now())
             if converged and not reported_converged:
-                emit({"event": "converged", "t_s": clock.now(), **watch.summary(observer)})
+                emit({"event": "converged", "t_s": clock.now(), "phase": phase,
+                      "phase_from_s": phase_from_s, **watch.summary(observer)})
                 reported_converged = True
-            for sysid, at in observer.lost().items():
+            lost_now = observer.lost()
+            for sysid, at in lost_now.items():
                 if sysid not in reported_lost:
-                    emit({"event": "lost", "sysid": sysid, "monotonic": at,
+                    emit({"event": "lost", "sysid": sysid, "monotonic": at, "t_s": clock.now(),
                           "min_separation_m": watch.summary(observer)["min_separation_m"]})
-                    reported_lost.add(sysid)
-            reported_lost &= set(observer.lost())
+            back = reported_lost - set(lost_now)
+            for sysid in sorted(back):
+                emit({"event": "back", "sysid": sysid, "monotonic": time.monotonic(), "t_s": clock.now()})
+            changed = set(lost_now) != reported_lost
+            reported_lost = set(lost_now)
+            if args.reform and changed:            # a new formation: watch it converge anew
+                watch.convergence = ConvergenceWatch(scenario, args.hold)
+                phase, phase_from_s, reported_converged = phase + 1, clock.now(), False
     return 0
 
 
@@ -204,6 +243,10 @@ def main(argv: list[str] | None = None) -> int:
     obs.add_argument("--epoch", type=float, required=True)
     obs.add_argument("--hold", type=float, default=3.0)
     obs.add_argument("--bus-credentials", default=None, help="read-only bus credentials file")
+    obs.add_argument("--snapshot-every", type=float, default=0.0, metavar="WALL_S",
+                     help="also print every vehicle's latest position this often")
+    obs.add_argument("--reform", action="store_true",
+                     help="report back events and a converged line per formation (lost set)")
     args = parser.parse_args(argv)
     return _observe(args)
 
