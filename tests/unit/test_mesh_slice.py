@@ -111,3 +111,13 @@ def test_router_mesh_options_are_checked_and_build_a_config(tmp_path):
                  "--swarm", "s"], ["--mesh-id", "1", "--connect", "nonsense"]):
         with pytest.raises(SystemExit):
             parse_args(bad)
+
+
+def test_up_refuses_a_slice_outside_the_scenario_in_one_line(capsys):
+    from swarm_sitl.cli import main
+    assert main(["up", "--sysids", "5-9"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["swarm-sitl up: --sysids: 7, 8, 9 not in scenario 'six-agents' (its vehicles: 1-6)"]
+    with pytest.raises(SystemExit):
+        main(["up", "--sysids", "1-3,2-4"])
+    assert "overlaps sysid 2" in capsys.readouterr().err
