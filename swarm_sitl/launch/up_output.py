@@ -50,7 +50,7 @@ def table(run, observer):
     states, lost = observer.states(), observer.lost()
     t_now = run.clock.now() if run.clock else 0.0
     signing = getattr(run.args, "signing", None)
-    rows = [_row(run, sysid, states.get(sysid), lost) for sysid in run.sysids]
+    rows = [_row(run, sysid, states.get(sysid), lost) for sysid in run.roster]
     lines = shutil.get_terminal_size((120, 40)).lines if run._live is not None else 10**6
     view = table_view.select(rows, lines, getattr(run.args, "page", None))   # a log: all
     table = Table(title=f"swarm {run.args.swarm!r} - {run.scenario.name} - t = {t_now:.1f} s "
