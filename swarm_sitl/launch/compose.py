@@ -167,7 +167,7 @@ def render(n: int = 6, hosts: int = 1, scenario: str = "six-agents") -> str:
         knobs=(", SWARM_EPOCH (UNIX s),\n# SWARM_HOST_1 .. SWARM_HOST_"
                f"{hosts - 1} (the other hosts' addresses; each publishes TCP {ROUTER_PORT})" if mesh else ""),
         copy=(",\n# then copy the same ./secrets to every host" if mesh else ""),
-        readers=" --readers observer,reader,mesh" if mesh else "")
+        readers=" --readers observer,reader,gcs,mesh" if mesh else "")
     text += ("\nx-vehicle: &vehicle\n  image: swarm-sitl:latest\n  pull_policy: never"
              "            # built by the " + ("router service's" if not mesh else "routers'")
              + " build section\n")

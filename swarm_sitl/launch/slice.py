@@ -9,7 +9,7 @@ and turned into this host's monotonic reading once, at launch
 host whose clock is off by d runs its vehicles d swarm-seconds (× speedup) apart from the rest.
 
 Shared credentials: ``--credentials DIR`` reuses one set made by ``python -m
-swarm_sitl.bus.credentials DIR --vehicles N --readers observer,reader,mesh`` (copied to every
+swarm_sitl.bus.credentials DIR --vehicles N --readers observer,reader,gcs,mesh`` (copied to every
 host); without it the run makes fresh ones for the whole roster, usable on this host only.
 """
 from __future__ import annotations
@@ -135,7 +135,7 @@ def add_slice_arguments(parser: argparse.ArgumentParser) -> None:
                             "hosts' clocks must be synchronised (NTP/PTP)")
     group.add_argument("--credentials", default=None, metavar="DIR",
                        help="reuse the bus credentials in DIR (python -m swarm_sitl.bus.credentials "
-                            "DIR --vehicles N --readers observer,reader,mesh, copied to every host)")
+                            "DIR --vehicles N --readers observer,reader,gcs,mesh, copied to every host)")
     group.add_argument("--router-bind", default="127.0.0.1", metavar="ADDR",
                        help="address this host's router listens on (default 127.0.0.1; another "
                             "host's --join needs one it can reach, e.g. 0.0.0.0)")

@@ -45,7 +45,7 @@ def test_the_checked_in_compose_file_is_the_generators_six_vehicle_output():
 def secrets(tmp_path_factory):
     directory = tmp_path_factory.mktemp("secrets")
     result = subprocess.run([sys.executable, "-m", "swarm_sitl.bus.credentials", str(directory),
-                             "--vehicles", "100", "--readers", "observer,reader,mesh", "--force"],
+                             "--vehicles", "100", "--readers", "observer,reader,gcs,mesh", "--force"],
                             capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert result.returncode == 0, result.stderr
     return directory

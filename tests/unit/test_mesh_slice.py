@@ -66,7 +66,7 @@ def test_shared_credentials_are_loaded_and_a_missing_file_is_named(tmp_path):
     assert argv == ["--mesh-id", "3", "--connect", "tcp/h:7447", "--mesh-credentials",
                     str(made.readers[MESH_USER])]
     without_mesh = SwarmCredentials.create(tmp_path / "d", range(1, 7))
-    with pytest.raises(ValueError, match="no mesh.cred .*--readers observer,reader,mesh"):
+    with pytest.raises(ValueError, match="no mesh.cred .*--readers observer,reader,gcs,mesh"):
         mesh_slice.load_credentials(tmp_path / "d", [1], mesh=True)
     assert mesh_slice.load_credentials(tmp_path / "d", [1], mesh=False).vehicles == {1: without_mesh.vehicles[1]}
     with pytest.raises(ValueError, match="no vehicle-7.cred"):

@@ -88,7 +88,7 @@ def test_up_live_table_at_100_vehicles_keeps_the_dead_vehicle_on_screen(monkeypa
     run = object.__new__(UpRun)            # the table only: no children, no router
     run.args = SimpleNamespace(swarm="s", speedup=1.0, signing=None, page=None, json=False)
     run.scenario, run.router_endpoint, run.clock = SimpleNamespace(name="grid-100"), "tcp/x", None
-    run.sysids = list(range(1, 101))
+    run.sysids = run.roster = list(range(1, 101))
     run.vehicles = {i: SimpleNamespace(name=f"vehicle {i}", pid=1000 + i) for i in run.sysids}
     run.endpoints, run._live = {}, object()                      # as if on a terminal
     run.exits = [{"name": "vehicle 77", "expected": False, "reason": "signal 9"}]
