@@ -21,7 +21,8 @@ see benchmarks/notes/planning.md. Likely cause: a sum of |e| is a sum of cones, 
 kinks where a step gains on one term exactly what it loses on another.
 
 Hard safety (``hard_safety=True``, ours): violation = sum of max(0, c' - distance) over
-neighbours and obstacles, with c' = c + neighbour_margin for neighbours with k_j > 0,
+neighbours and obstacles, with c' = c + neighbour_margin + neighbour_margins[j] for neighbours with k_j > 0 (the
+per-neighbour age and uncertainty margin of margin.py, default 0),
 c' = c for lost neighbours (k_j = 0) and c' = c + obstacle_margins[k] for obstacle k
 (local_problem gives lost vehicles, which it passes as obstacles, a margin for the
 tracking lag of the real vehicle behind its reference; static obstacles get 0); plus how
@@ -90,7 +91,7 @@ class CostModel:
         AB[:q] = k * ec                                            # eq. 3.14
         O[q:q + m] = ec                                            # eq. 3.15
         clear = np.full(rows, c)
-        clear[:q] += np.where(k > 0, p.neighbour_margin, 0.0)
+        clear[:q] += np.where(k > 0, p.neighbour_margin + p.neighbour_margins, 0.0)
         clear[q:q + m] += p.obstacle_margins
         clear[-1] = -np.inf
         self._reach = 0

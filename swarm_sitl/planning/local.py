@@ -21,6 +21,7 @@ import numpy as np
 
 from swarm_sitl.planning.formation import Assignment, FormationGeometry
 from .config import PlannerParams
+from .margin import LOST_MARGIN_CAP_M, SIGMA_K, information_margins, possible_speed
 from .problem import LocalProblem
 
 #: Extra keep-out (m) around a lost vehicle's last known position, on top of c, in the
@@ -45,11 +46,23 @@ def neighbour_indices(i: int, positions: np.ndarray, active: np.ndarray,
 
 
 def local_problem(i: int, positions, active, formation: FormationGeometry, obstacles,
-                  params: PlannerParams, assignment: Assignment | None = None) -> LocalProblem:
+                  params: PlannerParams, assignment: Assignment | None = None, *,
+                  ages=None, sigmas=None, speed_mps: float | None = None,
+                  sigma_k: float = SIGMA_K) -> LocalProblem:
     """Vehicle i's problem at time t from every vehicle's position (n,2) and activity (n,).
 
     ``assignment`` (anonymous formations only) is the shared slot assignment; when omitted
-    it is computed here from ``positions`` (the same result every vehicle computes)."""
+    it is computed here from ``positions`` (the same result every vehicle computes).
+
+    Old or uncertain information (planning.margin; all keyword-only, defaults = the
+    thesis's exact, instant information, nothing changes):
+    ``ages`` (n,), s >= 0: how old each vehicle's position is (swarm now - its time_s;
+    own entry ignored); ``sigmas`` (n,), m >= 0: each position's 1-sigma error per
+    horizontal axis (own entry = sigma_i); ``speed_mps``: a neighbour's possible speed
+    v_max (default step_bound * sqrt(2) / period_s); ``sigma_k``: k. Under the hard
+    safety constraint each neighbour's keep-out becomes c + step_bound * sqrt(2) +
+    v_max * age_j + k (sigma_i + sigma_j) (LocalProblem.neighbour_margins) and each lost
+    vehicle's c + LOST_VEHICLE_MARGIN_M + min(that, LOST_MARGIN_CAP_M)."""
     pos = np.asarray(positions, dtype=float)
     act = np.asarray(active, dtype=bool)
     n = formation.n
@@ -64,6 +77,11 @@ def local_problem(i: int, positions, active, formation: FormationGeometry, obsta
     all_obstacles = np.vstack([obs, pos[lost]]) if lost.size else obs
     obstacle_margins = np.zeros(all_obstacles.shape[0])
     obstacle_margins[obs.shape[0]:] = LOST_VEHICLE_MARGIN_M          # the pos[lost] rows
+    extra = None
+    if ages is not None or sigmas is not None:
+        speed = possible_speed(params.step_bound, params.period_s) if speed_mps is None else speed_mps
+        extra = information_margins(i, n, ages, sigmas, speed_mps=float(speed), sigma_k=sigma_k)
+        obstacle_margins[obs.shape[0]:] += np.minimum(extra[lost], LOST_MARGIN_CAP_M)
     if formation.assignment == "anonymous":
         if assignment is None:
             assignment = formation.assign(pos, act)
@@ -80,4 +98,5 @@ def local_problem(i: int, positions, active, formation: FormationGeometry, obsta
                         rendezvous_distance=rendezvous_distance,
                         neighbour_positions=pos[nb], neighbour_distances=desired,
                         neighbour_weights=np.ones(nb.size), obstacles=all_obstacles,
-                        neighbour_margin=margin, obstacle_margins=obstacle_margins)
+                        neighbour_margin=margin, obstacle_margins=obstacle_margins,
+                        neighbour_margins=None if extra is None else extra[nb])

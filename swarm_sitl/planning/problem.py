@@ -50,7 +50,11 @@ class LocalProblem:
     c); default all 0. local_problem puts local.LOST_VEHICLE_MARGIN_M on the lost-vehicle
     rows: the planner keeps the *reference* c away, and the real vehicle trails its
     reference, so a flown vehicle came to 0.978-0.984 m (< c) of a lost vehicle's last
-    position with no margin.
+    position with no margin;
+    neighbour_margins: per-neighbour extra keep-out (q,), m, >= 0, on top of
+    neighbour_margin for neighbours with k_j > 0, hard constraint only: the age and
+    uncertainty margin of planning.margin (default all 0: the thesis's exact, instant
+    information).
     """
 
     position: np.ndarray
@@ -62,6 +66,7 @@ class LocalProblem:
     obstacles: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     neighbour_margin: float = 0.0
     obstacle_margins: np.ndarray | None = None
+    neighbour_margins: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -90,6 +95,11 @@ class LocalProblem:
         if (om < 0).any():
             raise ValueError("obstacle_margins: each margin must be >= 0, m")
         set_(self, "obstacle_margins", om)
+        nm = np.zeros(q) if self.neighbour_margins is None else self.neighbour_margins
+        nm = _as_vector("neighbour_margins", nm, q)
+        if (nm < 0).any():
+            raise ValueError("neighbour_margins: each margin must be >= 0, m")
+        set_(self, "neighbour_margins", nm)
         m = float(self.neighbour_margin)
         if not (math.isfinite(m) and m >= 0):
             raise ValueError(f"neighbour_margin: must be a finite number >= 0, got {m!r}")

@@ -1,0 +1,79 @@
+"""The safety margin for old or uncertain information (issue 13 item 5).
+
+What the thesis assumes: every agent knows its own position q_i(t) and its neighbours'
+q_j(t) exactly and at once (Ch. 3: the cost eq. 3.13 and the keep-out c of eqs. 3.14 /
+3.15 are written on those q). Our hard safety constraint (cost.py) asks, for every
+neighbour j with k_j > 0,
+
+    ||q_i + h - q_j|| >= c + m_step,          m_step = step_bound * sqrt(2)
+
+(m_step: what j itself may move in the same period, LocalProblem.neighbour_margin).
+
+What a real vehicle has instead: q_j is the state j last published, ``age_j`` seconds old
+(swarm now - its time_s), and every position is an estimate with a 1-sigma error sigma
+per horizontal axis (fcs.estimator). So the constraint is tightened, per neighbour, to
+
+    c' = c + m_step + v_max * age_j + k * (sigma_i + sigma_j)
+
+- v_max * age_j: how far j may have moved since its state was taken. v_max is the
+  neighbour's possible reference speed, step_bound * sqrt(2) / period_s (a vehicle's
+  reference moves at most step_bound per axis per period, eq. 3.16), or the caller's
+  ``speed_mps`` (e.g. the airframe's limit);
+- k * (sigma_i + sigma_j): the relative position error along the line of sight has a
+  1-sigma of sqrt(sigma_i^2 + sigma_j^2) <= sigma_i + sigma_j; k = SIGMA_K = 2 covers
+  97.7 % of it one-sided at any instant (the errors are correlated in time, through the
+  GNSS bias, so this is a per-instant figure, not a per-flight one).
+
+The TRUE separation then stays >= c while the information is no older and no worse than
+stated. Vehicles lost through K(t) (eq. 5.1), kept as obstacles at their last position,
+get the same margin on top of LOST_VEHICLE_MARGIN_M, capped at LOST_MARGIN_CAP_M: a
+vehicle stale beyond its lease is dead, landed or out of radio reach, and an uncapped
+v_max * age would soon fence off the whole scene; a lost vehicle still flying nearby is
+the proximity sensor's business (sim.proximity), which gives it a fresh position.
+
+Defaults (no ages, no sigmas) leave every margin at 0: the thesis scenarios, whose
+[network] and [sensors] are absent, are planned exactly as before.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+#: k: position 1-sigmas added to the keep-out (per-instant one-sided 97.7 % at 2).
+SIGMA_K = 2.0
+#: Largest age + uncertainty margin (m) on a lost vehicle kept as an obstacle.
+LOST_MARGIN_CAP_M = 2.0
+
+
+def possible_speed(step_bound: float, period_s: float) -> float:
+    """v_max, m/s: the fastest a neighbour's reference moves (step_bound per axis per tau)."""
+    return float(step_bound) * math.sqrt(2.0) / float(period_s)
+
+
+def _per_vehicle(name: str, value, n: int) -> np.ndarray:
+    if value is None:
+        return np.zeros(n)
+    arr = np.asarray(value, dtype=float).reshape(-1)
+    if arr.shape != (n,):
+        raise ValueError(f"{name}: expected {n} values (one per vehicle), got {arr.shape[0]}")
+    if not np.isfinite(arr).all() or (arr < 0).any():
+        raise ValueError(f"{name}: each value must be a finite number >= 0")
+    return arr
+
+
+def information_margins(i: int, n: int, ages=None, sigmas=None, *, speed_mps: float,
+                        sigma_k: float = SIGMA_K) -> np.ndarray:
+    """Extra keep-out (n,), m, of every vehicle j as seen by vehicle i:
+    ``speed_mps * ages[j] + sigma_k * (sigmas[i] + sigmas[j])`` (0 for j = i).
+
+    ``ages`` (n,) s and ``sigmas`` (n,) m, both >= 0, None meaning all 0."""
+    if not (math.isfinite(speed_mps) and speed_mps >= 0):
+        raise ValueError(f"speed_mps: must be a finite number >= 0, got {speed_mps!r}")
+    if not (math.isfinite(sigma_k) and sigma_k >= 0):
+        raise ValueError(f"sigma_k: must be a finite number >= 0, got {sigma_k!r}")
+    age = _per_vehicle("ages", ages, n)
+    sig = _per_vehicle("sigmas", sigmas, n)
+    out = speed_mps * age + sigma_k * (sig[i] + sig)
+    out[i] = 0.0
+    return out
