@@ -144,12 +144,16 @@ class FlightRecorder:
             return
         self._next_s = snap.time_s + self.period_s
         self.samples += 1
-        self._write({
+        row = {
             "t": round(snap.time_s, 4), "mode": snap.mode.value, "armed": snap.armed,
             "pos": _r(snap.position_m), "vel": _r(snap.velocity_mps), "att": _r(snap.attitude_rad),
             "ref": None if snap.position_target_m is None else _r(snap.position_target_m),
             "motors": _r(snap.motor_outputs, 3), "failed": list(snap.motor_failed),
-        })
+        }
+        truth = snap.extra.get("true_position_m")
+        if truth is not None:          # location errors on: "pos" stays the truth
+            row.update(pos=_r(truth), est=row["pos"], sigma=snap.extra.get("position_sigma_m"))
+        self._write(row)
 
     def event(self, t: float, event: Event) -> None:
         self._write({"t": round(t, 4), "event": event.text, "severity": event.severity.name})

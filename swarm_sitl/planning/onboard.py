@@ -7,7 +7,7 @@ of eq. 3.16 (``Y_ref(t+tau) = Y_ref(t) + h``). Frames: swarm ENU, metres.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Iterable, Mapping
 
 import numpy as np
@@ -15,6 +15,7 @@ import numpy as np
 from swarm_sitl.planning import formation, make_planner
 from swarm_sitl.planning.config import PlannerParams
 from swarm_sitl.planning.local import local_problem
+from swarm_sitl.planning.margin import SIGMA_K
 
 
 @dataclass(frozen=True)
@@ -38,6 +39,7 @@ class NeighbourRecord:
     faulty: bool
     fresh: bool
     lost: bool = False
+    time_s: float | None = None   # swarm time the state was taken (its age: now - time_s)
 
 
 class NeighbourTable:
@@ -58,7 +60,8 @@ class NeighbourTable:
         for sysid, state in fresh.items():
             self._records[int(sysid)] = NeighbourRecord(
                 sysid=int(sysid), position=np.asarray(state.position_m, dtype=float),
-                active=bool(state.active), faulty=bool(state.faulty), fresh=True)
+                active=bool(state.active), faulty=bool(state.faulty), fresh=True,
+                time_s=getattr(state, "time_s", None))
         for sysid in lost:
             rec = self._records.get(int(sysid))
             if rec is not None and not rec.fresh:
@@ -101,17 +104,28 @@ class OnboardPlanner:
         self.params = params
         self.planner = make_planner(params)
 
-    def step(self, own_xy: np.ndarray, own_active: bool, table: NeighbourTable) -> np.ndarray:
+    def step(self, own_xy: np.ndarray, own_active: bool, table: NeighbourTable,
+             info: "PlanningInfo | None" = None) -> np.ndarray:
+        """The step h (2,), m. ``info`` (None: the thesis's exact, instant information)
+        brings the ages, sigmas and proximity detections of :class:`PlanningInfo`."""
         n = self.n_vehicles or max(self.sysid, table.max_sysid())
         positions = np.zeros((n, 2))
         active = np.zeros(n, dtype=bool)
+        ages = np.zeros(n)
         for sysid, rec in table.records().items():
             if 1 <= sysid <= n and sysid != self.sysid:
                 positions[sysid - 1] = rec.position[:2]
                 active[sysid - 1] = rec.active and not rec.lost
+                if info is not None and rec.time_s is not None:
+                    ages[sysid - 1] = max(0.0, info.now_s - rec.time_s)
         positions[self.sysid - 1] = own_xy
         active[self.sysid - 1] = own_active
         heard = {s for s in table.records() if 1 <= s <= n} | {self.sysid}
+        sigmas = None
+        if info is not None:
+            sigmas = np.full(n, info.neighbour_sigma_m)
+            sigmas[self.sysid - 1] = info.own_sigma_m
+            heard |= self._sensed(info, table, n, positions, active, ages, sigmas)
         # Vehicles never heard have no body to avoid: put them far outside the scene so the
         # obstacle terms of lost agents do not see them.
         for sysid in set(range(1, n + 1)) - heard:
@@ -119,13 +133,56 @@ class OnboardPlanner:
         geometry = formation.geometry(
             self.target.rendezvous, radius=self.target.radius, distances=self.target.distances,
             n=n, assignment=self.target.assignment)
-        problem = local_problem(self.sysid - 1, positions, active, geometry,
-                                         self.obstacles, self.params)
+        if info is None:
+            problem = local_problem(self.sysid - 1, positions, active, geometry,
+                                    self.obstacles, self.params)
+        else:
+            problem = local_problem(self.sysid - 1, positions, active, geometry, self.obstacles,
+                                    self.params, ages=ages, sigmas=sigmas,
+                                    speed_mps=info.speed_mps, sigma_k=info.sigma_k)
         result = self.planner.step(problem, self.rng)
         self.steps += 1
         self.last_cost = float(result.cost)
         self.last_feasible = bool(result.feasible)
-        if not result.feasible:
+        if not result.feasible and info is None:
             return np.zeros(2)
+        # with margins a vehicle may find itself inside a keep-out it did not cause (a
+        # neighbour's old state, a sensed vehicle): the least-violating step moves it out
         bound = self.params.step_bound
         return np.clip(np.asarray(result.h, dtype=float), -bound, bound)
+
+    def _sensed(self, info: "PlanningInfo", table: NeighbourTable, n: int, positions, active,
+                ages, sigmas) -> set[int]:
+        """Put the vehicles the proximity sensor sees and the radio no longer gives (not
+        fresh, lost, never heard) at their sensed positions, age 0: a member still counted
+        active stays in the formation, any other is an obstacle (k_j = 0). Returns them."""
+        records = table.records()
+        used = set()
+        for sysid, xy in info.sensed.items():
+            rec = records.get(sysid)
+            if not 1 <= sysid <= n or sysid == self.sysid or (rec is not None and rec.fresh and not rec.lost):
+                continue
+            positions[sysid - 1] = xy
+            ages[sysid - 1] = 0.0
+            sigmas[sysid - 1] = info.sensed_sigma_m
+            if rec is None:
+                active[sysid - 1] = False
+            used.add(sysid)
+        return used
+
+
+@dataclass(frozen=True)
+class PlanningInfo:
+    """What a vehicle knows of its information's quality at a planner step (issue 13):
+    swarm time now (s; a neighbour's age is now - its time_s), its own and the assumed
+    neighbours' 1-sigma position errors (m), the proximity detections as absolute ENU
+    x-y positions {sysid: (x, y)} (m) and their 1-sigma (m), v_max (m/s, None = the
+    planner's step_bound * sqrt(2) / period_s) and k (planning.margin)."""
+
+    now_s: float
+    own_sigma_m: float = 0.0
+    neighbour_sigma_m: float = 0.0
+    sensed: Mapping[int, tuple[float, float]] = field(default_factory=dict)
+    sensed_sigma_m: float = 0.0
+    speed_mps: float | None = None
+    sigma_k: float = SIGMA_K

@@ -18,6 +18,7 @@ from vehicles.autopilot.commands import CommandHandler
 from vehicles.autopilot.faults import MOTORS, FaultManager
 from vehicles.autopilot.guidance import Guidance
 from vehicles.autopilot.modes import Modes
+from vehicles.autopilot.navigation import EstimatedVehicle
 from vehicles.autopilot.planner import PlannerGlue
 from vehicles.autopilot.plans import PlanStore
 from vehicles.autopilot.safety import Safety
@@ -79,9 +80,16 @@ class Autopilot:
             if physics_dt is not None:
                 sim_kwargs["physics_dt"] = physics_dt
             vehicle = SimulatedHexarotor(airframe, **sim_kwargs)
+        #: The GNSS + IMU estimate the vehicle flies on ([sensors] location errors), or None
+        #: (exact position: the thesis's, and every default scenario's).
+        self.navigation: EstimatedVehicle | None = None
+        if scenario is not None and not scenario.sensors.exact_position:
+            vehicle = self.navigation = EstimatedVehicle(vehicle, scenario.sensors, seed=seed, sysid=sysid)
         self.vehicle: VehicleIO = vehicle
         self.faults = FaultManager(self, vehicle, seed=seed, scheduled=(
             f for f in (scenario.faults if scenario is not None else ()) if f.sysid == sysid))
+        if self.navigation is not None:
+            self.navigation.attach_imu(self.faults.fdi)
         self._base_gains = vehicle.gains
         base_planner = scenario.planner if scenario is not None else PlannerParams()
         if params is None:
@@ -108,7 +116,7 @@ class Autopilot:
         #: Process-level figures shown in ``snapshot().extra`` (real-time factor, bus link).
         self.status: dict[str, Any] = {}
         self.planning = PlannerGlue(self, scenario, base_planner,
-                                    np.random.default_rng([int(seed), int(sysid)]))
+                                    np.random.default_rng([int(seed), int(sysid)]), seed=seed)
         self.neighbours = self.planning.neighbours
         self.plans = PlanStore(self)
         self.modes = Modes(self)
@@ -149,7 +157,8 @@ class Autopilot:
     reconfigured_at_s = _part("planning", "reconfigured_at_s")
     #: The vehicle as a simulation: in-process tests and benchmarks read its truth
     #: (``sim.state``); the autopilot itself uses ``vehicle`` through ``VehicleIO`` only.
-    sim = property(lambda self: self.vehicle, doc="``vehicle``, as the simulation it is today.")
+    sim = property(lambda self: self.vehicle if self.navigation is None else self.navigation.inner,
+                   doc="The simulated vehicle (its ``state`` is the truth, whatever the autopilot believes).")
     _g = property(lambda self: self.guidance)                         # benchmarks/bench_faults.py
     _latencies = _part("faults", "latencies")                         # benchmarks/bench_faults.py
 
@@ -170,7 +179,7 @@ class Autopilot:
 
     @property
     def position(self) -> np.ndarray:
-        """Estimated position, ENU m (truth today, see ``VehicleIO.estimate``)."""
+        """Estimated position, ENU m (``VehicleIO.estimate``: the truth unless ``navigation``)."""
         return np.asarray(self.vehicle.estimate().position, dtype=float)
 
     @property
@@ -236,8 +245,16 @@ class Autopilot:
                    "fdi_cpu_s": round(self.fdi.cpu_s, 4), "terminated": self.terminated,
                    "descending_on_failure": self.descending_on_failure,
                    "formation_cost": None if p is None else p.last_cost,
-                   "planner_steps": 0 if p is None else p.steps, **self.status},
+                   "planner_steps": 0 if p is None else p.steps, **self._truth_extra(), **self.status},
         )
+
+    def _truth_extra(self) -> dict[str, Any]:
+        """With an estimate: the true position (flight log, judging) and the 1-sigma, m."""
+        nav = self.navigation
+        if nav is None:
+            return {}
+        return {"true_position_m": tuple(float(x) for x in nav.inner.state.position),
+                "position_sigma_m": round(nav.sigma_m, 4)}
 
     def neighbour_state_fields(self) -> dict[str, Any]:
         """The fields of the ``bus.NeighbourState`` this vehicle publishes."""
@@ -295,6 +312,8 @@ class Autopilot:
             self.guidance.velocity = np.zeros(3)
         if not self.resting:
             self.faults.step(t, dt)
+        if self.navigation is not None:
+            self.navigation.update(t + dt)
         if self.armed:
             self.modes.detect_touchdown(t + dt)
         self._t = t + dt

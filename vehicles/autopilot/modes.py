@@ -183,7 +183,7 @@ class Formation(Mode):
             planner = planning.ensure_planner()
             planning.next_plan_s = ap.time_s + planner.params.period_s
             try:
-                h = planner.step(g.position[:2].copy(), ap.active, ap.neighbours)
+                h = planning.step(g.position[:2].copy())
             except ValueError as exc:      # a problem the planner cannot pose: hold this period
                 ap.event(Severity.ERROR, f"planner: {exc}")
                 return

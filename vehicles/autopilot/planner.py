@@ -9,8 +9,11 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 
 from swarm_sitl.common.vehicle_api import FlightMode, Severity
+from swarm_sitl.fcs.estimator import EstimatorParams, steady_sigma
 from swarm_sitl.planning.config import PlannerParams
-from swarm_sitl.planning.onboard import FormationTarget, NeighbourTable, OnboardPlanner
+from swarm_sitl.planning.onboard import FormationTarget, NeighbourTable, OnboardPlanner, PlanningInfo
+from swarm_sitl.scenario.model import SensorsSpec
+from swarm_sitl.sim.proximity import ProximitySensor, TruthSource
 from vehicles import parameters as vp
 
 #: Default formation radius when neither scenario nor command gives one, m.
@@ -24,12 +27,29 @@ class PlannerGlue:
     at once after a K(t) change); ``reconfigured_at_s``: the last K(t) change seen.
     """
 
-    def __init__(self, ap, scenario, base_planner: PlannerParams, rng: np.random.Generator) -> None:
+    def __init__(self, ap, scenario, base_planner: PlannerParams, rng: np.random.Generator,
+                 seed: int = 0) -> None:
         self.ap = ap
         self.scenario = scenario
         self.base_planner = base_planner
         self.rng = rng
         self.neighbours = NeighbourTable()
+        #: Plan with the information's age and uncertainty (planning.margin) only when the
+        #: scenario makes it imperfect ([network] or [sensors]): the thesis scenarios plan
+        #: exactly as the thesis (and as before).
+        self.information_aware = scenario is not None and (
+            not scenario.network.perfect or scenario.sensors != SensorsSpec())
+        self.neighbour_sigma_m = 0.0
+        self.proximity: ProximitySensor | None = None
+        #: Ground truth for the proximity sensor (``sim.proximity.TruthSource``), given by
+        #: the process (the bus's truth channel) or a test; None: the sensor sees nothing.
+        self.truth_source: TruthSource | None = None
+        if scenario is not None:
+            sensors = scenario.sensors
+            if not sensors.exact_position:     # every vehicle flies the same [sensors]
+                self.neighbour_sigma_m = steady_sigma(EstimatorParams.of(sensors),
+                                                      rate_hz=sensors.gnss_rate_hz)
+            self.proximity = ProximitySensor.of(sensors, seed=seed, sysid=ap.sysid)
         self.planner: OnboardPlanner | None = None
         self.next_plan_s = 0.0
         self.reconfigured_at_s: float | None = None
@@ -54,6 +74,32 @@ class PlannerGlue:
             n = sc.n if sc is not None else None
             self.planner = OnboardPlanner(self.ap.sysid, self.target, obstacles, params, self.rng, n)
         return self.planner
+
+    def step(self, own_xy: np.ndarray) -> np.ndarray:
+        """One planner step from the reference's x-y ``own_xy`` (m): the step h (2,), m."""
+        planner = self.ensure_planner()
+        info = self.information() if self.information_aware else None
+        return planner.step(own_xy, self.ap.active, self.neighbours, info)
+
+    def information(self) -> PlanningInfo:
+        """Ages, sigmas and proximity detections for this step (PlanningInfo)."""
+        ap = self.ap
+        nav = ap.navigation
+        own_sigma = 0.0 if nav is None else nav.sigma_m
+        sensed: dict[int, tuple[float, float]] = {}
+        sensor, source = self.proximity, self.truth_source
+        if sensor is not None and source is not None:
+            try:
+                truth = source.truth()
+            except Exception as exc:          # a failing truth channel must not stop planning
+                ap.event(Severity.WARNING, f"proximity truth: {exc}")
+                truth = {}
+            own = ap.position                  # the belief: detections are relative to it
+            for sysid, det in sensor.sense(ap.time_s, ap.sim.state.position, truth).items():
+                sensed[sysid] = (own[0] + det.relative_xy[0], own[1] + det.relative_xy[1])
+        return PlanningInfo(now_s=ap.time_s, own_sigma_m=own_sigma,
+                            neighbour_sigma_m=self.neighbour_sigma_m, sensed=sensed,
+                            sensed_sigma_m=0.0 if sensor is None else sensor.noise_m)
 
     def on_param(self, name: str) -> None:
         """A planner parameter changed: the running planner takes it."""

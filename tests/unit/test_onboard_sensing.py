@@ -1,0 +1,127 @@
+"""Location errors and proximity sensing at the autopilot level (issue 13 items 3-5),
+in simulated time, no processes: the vehicle flies on its GNSS + IMU estimate, and two
+groups the radio has cut apart keep c apart in truth through their proximity sensors."""
+from __future__ import annotations
+
+import itertools
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from swarm_sitl.common.clock import ManualClock
+from swarm_sitl.common.vehicle_api import FlightMode
+from swarm_sitl.scenario import load_scenario
+from swarm_sitl.sim.airframe import load_airframe
+from vehicles.autopilot import Autopilot
+
+DT = 0.01
+
+
+@pytest.fixture(scope="module")
+def airframe():
+    return load_airframe("hexa-pnpnpn")
+
+
+def scenario(tmp_path, vehicles, sensors: str = "", rendezvous=(0.0, 0.0), radius=3.0):
+    lines = [f"[formation]\nrendezvous = [{rendezvous[0]}, {rendezvous[1]}]\nradius = {radius}\n"
+             "altitude = 3.0\n"]
+    lines += [f"[[vehicles]]\nstart = [{x}, {y}]\n" for x, y in vehicles]
+    if sensors:
+        lines.append(f"[sensors]\n{sensors}\n")
+    path = tmp_path / "case.toml"
+    path.write_text("\n".join(lines))
+    return load_scenario(path)
+
+
+class Truth:
+    """The emulator's ground truth over the in-process vehicles (a sim.proximity.TruthSource)."""
+
+    def __init__(self, aps):
+        self.aps = aps
+
+    def truth(self):
+        return {ap.sysid: (*ap.sim.state.position, ap.time_s) for ap in self.aps}
+
+
+def test_exact_position_is_the_default_and_changes_nothing(airframe, tmp_path):
+    ap = Autopilot(1, airframe, scenario(tmp_path, [(0.0, 0.0)]), ManualClock())
+    assert ap.navigation is None and ap.sim is ap.vehicle
+    assert not ap.planning.information_aware
+    ap.run_for(3.0, DT)
+    snap = ap.snapshot()
+    assert "true_position_m" not in snap.extra
+    assert snap.position_m == tuple(ap.sim.state.position)
+
+
+def test_with_gnss_noise_the_vehicle_flies_and_publishes_its_estimate(airframe, tmp_path):
+    sc = scenario(tmp_path, [(0.0, 0.0)], "gnss_noise_m = 0.8\ngnss_bias_m = 0.5\n",
+                  rendezvous=(3.0, 0.0))
+    ap = Autopilot(1, airframe, sc, ManualClock(), seed=4)
+    assert ap.navigation is not None and ap.sim is ap.navigation.inner
+    errors, tracking, true_tracking, sigmas = [], [], [], []
+
+    def watch(a):
+        if a.time_s > 15.0 and a.mode is FlightMode.FORMATION:
+            est = np.array(a.snapshot().position_m[:2])
+            true = np.array(a.sim.state.position[:2])
+            errors.append(est - true)
+            tracking.append(np.linalg.norm(est - a.guidance.position[:2]))
+            true_tracking.append(np.linalg.norm(true - a.guidance.position[:2]))
+            sigmas.append(a.navigation.sigma_m)
+
+    ap.run_for(35.0, DT, each=watch)
+    errors = np.array(errors)
+    snap = ap.snapshot()
+    assert snap.extra["true_position_m"] == tuple(ap.sim.state.position)
+    assert snap.extra["position_sigma_m"] == pytest.approx(ap.navigation.sigma_m, abs=1e-4)
+    published = ap.neighbour_state_fields()["position_m"]
+    assert published == snap.position_m != snap.extra["true_position_m"]
+    # the belief tracks the reference (feedback is the estimate), the truth less so ...
+    assert np.median(tracking) < 0.5 * np.median(true_tracking)
+    # ... and the truth is off by the estimation error, which the sigma describes
+    assert np.abs(errors).max() > 0.05
+    assert np.abs(errors / np.array(sigmas)[:, None]).max() < 5.0
+
+
+def _partitioned_flight(airframe, tmp_path, sensors: str, seconds: float = 60.0):
+    """Two pairs, {1, 2} west and {3, 4} east, that the radio never lets hear each other,
+    fly to the same circle: each pair forms its own two-vehicle formation on it, unaware of
+    the other but through the proximity sensor. Returns the smallest true separation of
+    any two vehicles after takeoff, and the autopilots."""
+    starts = [(-5.0, -1.0), (-5.0, 1.0), (5.0, 1.0), (5.0, -1.0)]
+    sc = scenario(tmp_path, starts, sensors, radius=2.0)
+    aps = [Autopilot(i + 1, airframe, sc, ManualClock(), seed=2) for i in range(4)]
+    truth = Truth(aps)
+    for ap in aps:
+        ap.planning.truth_source = truth
+    group = {1: 0, 2: 0, 3: 1, 4: 1}
+    closest = np.inf
+    for step in range(int(seconds / DT)):
+        t = step * DT
+        for ap in aps:
+            ap.tick(t, DT)
+        if step % 10 == 0:                               # the bus at 10 Hz, partitioned
+            states = {ap.sysid: SimpleNamespace(**ap.neighbour_state_fields()) for ap in aps}
+            for ap in aps:
+                ap.update_neighbours({s: v for s, v in states.items() if group[s] == group[ap.sysid]})
+        if t > 5.0:
+            pos = [np.array(ap.sim.state.position[:2]) for ap in aps]
+            closest = min(closest, min(np.linalg.norm(a - b) for a, b in itertools.combinations(pos, 2)))
+    assert all(ap.mode is FlightMode.FORMATION for ap in aps)
+    return closest, aps
+
+
+def test_groups_cut_off_by_the_radio_but_in_proximity_range_stay_c_apart(airframe, tmp_path):
+    closest, aps = _partitioned_flight(
+        airframe, tmp_path, "proximity_range_m = 6.0\nproximity_noise_m = 0.05\n")
+    c = aps[0].planning.base_planner.safety_distance
+    assert aps[0].planning.information_aware and aps[0].planning.proximity is not None
+    assert closest >= c
+
+
+def test_without_the_sensor_the_same_flight_collides(airframe, tmp_path):
+    """What the sensor buys: the same two pairs, blind to each other, meet on the circle."""
+    closest, aps = _partitioned_flight(airframe, tmp_path, "")
+    assert aps[0].planning.proximity is None
+    assert closest < aps[0].planning.base_planner.safety_distance
