@@ -44,6 +44,7 @@ class PlannerGlue:
         #: Ground truth for the proximity sensor (``sim.proximity.TruthSource``), given by
         #: the process (the bus's truth channel) or a test; None: the sensor sees nothing.
         self.truth_source: TruthSource | None = None
+        self._truth_failed = False
         if scenario is not None:
             sensors = scenario.sensors
             if not sensors.exact_position:     # every vehicle flies the same [sensors]
@@ -92,7 +93,9 @@ class PlannerGlue:
             try:
                 truth = source.truth()
             except Exception as exc:          # a failing truth channel must not stop planning
-                ap.event(Severity.WARNING, f"proximity truth: {exc}")
+                if not self._truth_failed:    # said once, not every period
+                    ap.event(Severity.WARNING, f"proximity sensor: no ground truth ({exc})")
+                self._truth_failed = True
                 truth = {}
             own = ap.position                  # the belief: detections are relative to it
             for sysid, det in sensor.sense(ap.time_s, ap.sim.state.position, truth).items():
