@@ -33,7 +33,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from swarm_sitl.sim.airframe import GRAVITY_MPS2
-from swarm_sitl.sim.sensors import rotation_body_to_world
 
 
 @dataclass(frozen=True)
@@ -75,10 +74,17 @@ class EstimatorParams:
 
 def world_acceleration(accel_body, euler) -> tuple[float, float, float]:
     """Acceleration (m/s^2, swarm ENU) from a specific force (m/s^2, body FLU) and the
-    attitude (ZYX Euler, rad): a = R f - [0, 0, g] (sim.sensors: f = R^T (a - g))."""
-    R = rotation_body_to_world(euler)
-    a = R @ np.asarray(accel_body, dtype=float)
-    return float(a[0]), float(a[1]), float(a[2] - GRAVITY_MPS2)
+    attitude (ZYX Euler, rad): a = R f - [0, 0, g] (sim.sensors: f = R^T (a - g), R of
+    sim.sensors.rotation_body_to_world written out in floats: every tick's hot path)."""
+    phi, theta, psi = euler
+    fx, fy, fz = accel_body
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    cp, sp = math.cos(psi), math.sin(psi)
+    ax = ct * cp * fx + (sf * st * cp - cf * sp) * fy + (cf * st * cp + sf * sp) * fz
+    ay = ct * sp * fx + (sf * st * sp + cf * cp) * fy + (cf * st * sp - sf * cp) * fz
+    az = -st * fx + sf * ct * fy + cf * ct * fz
+    return ax, ay, az - GRAVITY_MPS2
 
 
 class PositionEstimator:
@@ -117,6 +123,11 @@ class PositionEstimator:
     @property
     def velocity_xy(self) -> np.ndarray:
         return np.array([self._x[0][1], self._x[1][1]])
+
+    def mean_xy(self) -> tuple[float, float, float, float]:
+        """(x, y, vx, vy) of the estimate, m and m/s, as floats (the per-tick read-out)."""
+        (x, vx, _, _), (y, vy, _, _) = self._x
+        return x, y, vx, vy
 
     @property
     def sigma_m(self) -> float:

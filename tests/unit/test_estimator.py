@@ -9,6 +9,7 @@ from swarm_sitl.fcs.estimator import (EstimatorParams, PositionEstimator, steady
                                       world_acceleration)
 from swarm_sitl.sim.airframe import GRAVITY_MPS2
 from swarm_sitl.sim.gnss import Gnss, GnssParams
+from swarm_sitl.sim.sensors import rotation_body_to_world
 
 DT = 0.01
 
@@ -123,6 +124,10 @@ def test_world_acceleration_hover_and_tilt():
     f = GRAVITY_MPS2 / math.cos(0.1)
     ax, ay, az = world_acceleration((0.0, 0.0, f), (0.0, 0.1, 0.0))
     assert ax == pytest.approx(GRAVITY_MPS2 * math.tan(0.1)) and abs(ay) < 1e-9 and abs(az) < 1e-9
+    # the same as R f - g with sim.sensors' rotation, at any attitude
+    euler, f = (0.3, -0.2, 2.0), (0.4, -1.1, 9.0)
+    want = rotation_body_to_world(euler) @ np.array(f) - [0.0, 0.0, GRAVITY_MPS2]
+    assert world_acceleration(f, euler) == pytest.approx(tuple(want))
 
 
 @pytest.mark.parametrize("kw,name", [(dict(gnss_noise_m=-1.0), "gnss_noise_m"),

@@ -19,12 +19,11 @@ swarm frame), and corrects with each new GNSS fix (sim.gnss, seeded with the veh
 """
 from __future__ import annotations
 
-import dataclasses
-
 from swarm_sitl.fcs.control import Reference
 from swarm_sitl.fcs.estimator import EstimatorParams, PositionEstimator, world_acceleration
 from swarm_sitl.fcs.fdi.onboard import VEHICLE_IMU_NOISE
 from swarm_sitl.sim.gnss import Gnss, GnssParams
+from swarm_sitl.sim.physics import State
 
 def imu_accel_sigma(dt: float) -> float:
     """Accelerometer noise per sample the filter assumes (m/s^2): the vehicles' IMU white
@@ -87,10 +86,9 @@ class EstimatedVehicle:
         if k != self._last_k:
             self._last_k = k
             f.correct(self.gnss.measure(k, truth.position))
-        x, y = f.position_xy.tolist()
-        vx, vy = f.velocity_xy.tolist()
-        self._cache = dataclasses.replace(truth, position=(x, y, truth.position[2]),
-                                          velocity=(vx, vy, truth.velocity[2]))
+        x, y, vx, vy = f.mean_xy()
+        self._cache = State((x, y, truth.position[2]), (vx, vy, truth.velocity[2]), truth.euler,
+                            truth.body_rates, truth.motor_speeds, truth.on_ground)
 
     @property
     def sigma_m(self) -> float:
