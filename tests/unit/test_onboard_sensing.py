@@ -117,6 +117,7 @@ def test_groups_cut_off_by_the_radio_but_in_proximity_range_stay_c_apart(airfram
         airframe, tmp_path, "proximity_range_m = 6.0\nproximity_noise_m = 0.05\n")
     c = aps[0].planning.base_planner.safety_distance
     assert aps[0].planning.information_aware and aps[0].planning.proximity is not None
+    assert all(ap.snapshot().extra["proximity_seen"] >= 1 for ap in aps)
     assert closest >= c
 
 

@@ -100,6 +100,7 @@ class PlannerGlue:
             own = ap.position                  # the belief: detections are relative to it
             for sysid, det in sensor.sense(ap.time_s, ap.sim.state.position, truth).items():
                 sensed[sysid] = (own[0] + det.relative_xy[0], own[1] + det.relative_xy[1])
+            ap.status["proximity_seen"] = len(sensed)      # snapshot extra: vehicles in range
         return PlanningInfo(now_s=ap.time_s, own_sigma_m=own_sigma,
                             neighbour_sigma_m=self.neighbour_sigma_m, sensed=sensed,
                             sensed_sigma_m=0.0 if sensor is None else sensor.noise_m)
