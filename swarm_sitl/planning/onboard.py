@@ -154,19 +154,24 @@ class OnboardPlanner:
     def _sensed(self, info: "PlanningInfo", table: NeighbourTable, n: int, positions, active,
                 ages, sigmas) -> set[int]:
         """Put the vehicles the proximity sensor sees and the radio no longer gives (not
-        fresh, lost, never heard) at their sensed positions, age 0: a member still counted
-        active stays in the formation, any other is an obstacle (k_j = 0). Returns them."""
+        fresh, lost, never heard) at their sensed positions, aged as the truth they were
+        seen from: a member still counted active stays in the formation, any other is an
+        obstacle (k_j = 0), and since it may move all the coming period too (what an
+        active neighbour's step_bound * sqrt(2) margin covers), its age gets one period
+        more. Returns them."""
         records = table.records()
         used = set()
-        for sysid, xy in info.sensed.items():
+        period = self.params.period_s
+        for sysid, seen in info.sensed.items():
             rec = records.get(sysid)
             if not 1 <= sysid <= n or sysid == self.sysid or (rec is not None and rec.fresh and not rec.lost):
                 continue
-            positions[sysid - 1] = xy
-            ages[sysid - 1] = 0.0
-            sigmas[sysid - 1] = info.sensed_sigma_m
+            x, y, age = seen
+            positions[sysid - 1] = (x, y)
             if rec is None:
                 active[sysid - 1] = False
+            ages[sysid - 1] = max(0.0, age) + (0.0 if active[sysid - 1] else period)
+            sigmas[sysid - 1] = info.sensed_sigma_m
             used.add(sysid)
         return used
 
@@ -176,13 +181,14 @@ class PlanningInfo:
     """What a vehicle knows of its information's quality at a planner step (issue 13):
     swarm time now (s; a neighbour's age is now - its time_s), its own and the assumed
     neighbours' 1-sigma position errors (m), the proximity detections as absolute ENU
-    x-y positions {sysid: (x, y)} (m) and their 1-sigma (m), v_max (m/s, None = the
+    x-y positions and the age of the truth they came from {sysid: (x, y, age_s)} (m, s)
+    and their 1-sigma (m), v_max (m/s, None = the
     planner's step_bound * sqrt(2) / period_s) and k (planning.margin)."""
 
     now_s: float
     own_sigma_m: float = 0.0
     neighbour_sigma_m: float = 0.0
-    sensed: Mapping[int, tuple[float, float]] = field(default_factory=dict)
+    sensed: Mapping[int, tuple[float, float, float]] = field(default_factory=dict)
     sensed_sigma_m: float = 0.0
     speed_mps: float | None = None
     sigma_k: float = SIGMA_K

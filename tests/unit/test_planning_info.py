@@ -54,7 +54,8 @@ def test_sensed_vehicles_replace_what_the_radio_no_longer_gives(spy):
     table = NeighbourTable()
     table.update({2: state(3.0, 0.0, 1.0), 3: state(0.0, 3.0, 1.0)})
     table.update({2: state(3.1, 0.0, 5.0)}, lost=[3])           # 3: lost; 2: fresh
-    sensed = {2: (9.0, 9.0), 3: (1.0, 2.0), 4: (-2.0, 0.5), 1: (0.0, 0.0), 99: (5.0, 5.0)}
+    sensed = {2: (9.0, 9.0, 0.0), 3: (1.0, 2.0, 0.25), 4: (-2.0, 0.5, 0.0), 1: (0.0, 0.0, 0.0),
+              99: (5.0, 5.0, 0.0)}
     info = PlanningInfo(now_s=6.0, sensed=sensed, sensed_sigma_m=0.05)
     planner().step(np.array([0.0, 0.0]), True, table, info)
     positions, active, kw = spy[-1]
@@ -62,7 +63,9 @@ def test_sensed_vehicles_replace_what_the_radio_no_longer_gives(spy):
     assert positions[2].tolist() == [1.0, 2.0]       # lost, sensed: at the sensed position ...
     assert positions[3].tolist() == [-2.0, 0.5]      # never heard, sensed: an obstacle
     assert active.tolist() == [True, True, False, False]
-    assert kw["ages"].tolist() == [0.0, 1.0, 0.0, 0.0]          # ... and fresh
+    # ... aged as the truth they came from, plus the period an obstacle may move in
+    period = PlannerParams().period_s
+    assert kw["ages"].tolist() == [0.0, 1.0, 0.25 + period, period]
     assert kw["sigmas"][2] == kw["sigmas"][3] == 0.05
 
 

@@ -87,7 +87,7 @@ class PlannerGlue:
         ap = self.ap
         nav = ap.navigation
         own_sigma = 0.0 if nav is None else nav.sigma_m
-        sensed: dict[int, tuple[float, float]] = {}
+        sensed: dict[int, tuple[float, float, float]] = {}
         sensor, source = self.proximity, self.truth_source
         if sensor is not None and source is not None:
             try:
@@ -99,7 +99,8 @@ class PlannerGlue:
                 truth = {}
             own = ap.position                  # the belief: detections are relative to it
             for sysid, det in sensor.sense(ap.time_s, ap.sim.state.position, truth).items():
-                sensed[sysid] = (own[0] + det.relative_xy[0], own[1] + det.relative_xy[1])
+                sensed[sysid] = (own[0] + det.relative_xy[0], own[1] + det.relative_xy[1],
+                                 ap.time_s - det.time_s)
             ap.status["proximity_seen"] = len(sensed)      # snapshot extra: vehicles in range
         return PlanningInfo(now_s=ap.time_s, own_sigma_m=own_sigma,
                             neighbour_sigma_m=self.neighbour_sigma_m, sensed=sensed,
