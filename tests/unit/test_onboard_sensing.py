@@ -126,3 +126,12 @@ def test_without_the_sensor_the_same_flight_collides(airframe, tmp_path):
     closest, aps = _partitioned_flight(airframe, tmp_path, "")
     assert aps[0].planning.proximity is None
     assert closest < aps[0].planning.base_planner.safety_distance
+
+
+def test_a_disarmed_vehicle_with_gnss_noise_still_rests(airframe, tmp_path):
+    """Resting (no physics step needed) is the truth's business: a noisy estimated
+    velocity must not keep an idle vehicle's physics running."""
+    sc = scenario(tmp_path, [(0.0, 0.0)], "gnss_noise_m = 1.0\n")
+    ap = Autopilot(1, airframe, sc, ManualClock(), manual=True)
+    ap.run_for(2.0, DT)
+    assert any(ap.vehicle.estimate().velocity[:2]) and ap.resting

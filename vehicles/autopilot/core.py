@@ -205,8 +205,9 @@ class Autopilot:
     @property
     def resting(self) -> bool:
         """Disarmed, on the ground, body still and rotors stopped (below 1e-3 rad/s, where the
-        motor lag's exponential decay has nothing left to show): a physics step changes nothing."""
-        st = self.vehicle.estimate()
+        motor lag's exponential decay has nothing left to show): a physics step changes nothing
+        (a property of the simulation, so judged on the truth, not on a noisy estimate)."""
+        st = self.vehicle.estimate() if self.navigation is None else self.navigation.inner.state
         return (not self.armed and st.on_ground and max(st.motor_speeds) < 1e-3
                 and not any(st.velocity) and not any(st.body_rates))
 
