@@ -15,7 +15,9 @@ stack. The truth stays ``inner.state`` (``Autopilot.sim``): logs, recorder and t
 The estimator predicts with the IMU the vehicle already simulates (the onboard FDI's,
 whose samples :meth:`EstimatedVehicle.attach_imu` taps; specific force rotated to the
 swarm frame), and corrects with each new GNSS fix (sim.gnss, seeded with the vehicle's
-``--seed``). Before the first IMU sample, or at rest, it predicts with zero acceleration.
+``--seed``), once per autopilot tick (with several physics substeps per tick the last
+sample stands for the tick). Before the first IMU sample, or at rest, it predicts with
+zero acceleration.
 """
 from __future__ import annotations
 
@@ -24,6 +26,7 @@ from swarm_sitl.fcs.estimator import EstimatorParams, PositionEstimator, world_a
 from swarm_sitl.fcs.fdi.onboard import VEHICLE_IMU_NOISE
 from swarm_sitl.sim.gnss import Gnss, GnssParams
 from swarm_sitl.sim.physics import State
+
 
 def imu_accel_sigma(dt: float) -> float:
     """Accelerometer noise per sample the filter assumes (m/s^2): the vehicles' IMU white
