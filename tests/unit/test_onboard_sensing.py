@@ -84,6 +84,25 @@ def test_with_gnss_noise_the_vehicle_flies_and_publishes_its_estimate(airframe, 
     assert np.abs(errors / np.array(sigmas)[:, None]).max() < 5.0
 
 
+def _fly_swarm(aps, seconds: float, hears) -> float:
+    """Tick the in-process vehicles together; a 10 Hz bus hands each vehicle the states
+    of the others it ``hears(me, other)``. Returns the smallest TRUE separation of any
+    two after 5 s (takeoff)."""
+    closest = np.inf
+    for step in range(int(seconds / DT)):
+        t = step * DT
+        for ap in aps:
+            ap.tick(t, DT)
+        if step % 10 == 0:
+            states = {ap.sysid: SimpleNamespace(**ap.neighbour_state_fields()) for ap in aps}
+            for ap in aps:
+                ap.update_neighbours({s: v for s, v in states.items() if hears(ap.sysid, s)})
+        if t > 5.0:
+            pos = [np.array(ap.sim.state.position[:2]) for ap in aps]
+            closest = min(closest, min(np.linalg.norm(a - b) for a, b in itertools.combinations(pos, 2)))
+    return closest
+
+
 def _partitioned_flight(airframe, tmp_path, sensors: str, seconds: float = 60.0):
     """Two pairs, {1, 2} west and {3, 4} east, that the radio never lets hear each other,
     fly to the same circle: each pair forms its own two-vehicle formation on it, unaware of
@@ -96,18 +115,7 @@ def _partitioned_flight(airframe, tmp_path, sensors: str, seconds: float = 60.0)
     for ap in aps:
         ap.planning.truth_source = truth
     group = {1: 0, 2: 0, 3: 1, 4: 1}
-    closest = np.inf
-    for step in range(int(seconds / DT)):
-        t = step * DT
-        for ap in aps:
-            ap.tick(t, DT)
-        if step % 10 == 0:                               # the bus at 10 Hz, partitioned
-            states = {ap.sysid: SimpleNamespace(**ap.neighbour_state_fields()) for ap in aps}
-            for ap in aps:
-                ap.update_neighbours({s: v for s, v in states.items() if group[s] == group[ap.sysid]})
-        if t > 5.0:
-            pos = [np.array(ap.sim.state.position[:2]) for ap in aps]
-            closest = min(closest, min(np.linalg.norm(a - b) for a, b in itertools.combinations(pos, 2)))
+    closest = _fly_swarm(aps, seconds, lambda me, other: group[me] == group[other])
     assert all(ap.mode is FlightMode.FORMATION for ap in aps)
     return closest, aps
 
@@ -135,3 +143,23 @@ def test_a_disarmed_vehicle_with_gnss_noise_still_rests(airframe, tmp_path):
     ap = Autopilot(1, airframe, sc, ManualClock(), manual=True)
     ap.run_for(2.0, DT)
     assert any(ap.vehicle.estimate().velocity[:2]) and ap.resting
+
+
+def _tight_triangle(airframe, tmp_path, sigma_k: float) -> float:
+    """Three vehicles with GNSS noise and bias (0.5 m each) asked for a triangle of side
+    1.21 m (radius 0.7 m) with c = 1 m, all hearing each other at 10 Hz. Returns the
+    smallest TRUE separation after takeoff."""
+    starts = [(-3.0, 0.0), (3.0, 0.0), (0.0, 3.0)]
+    sc = scenario(tmp_path, starts, "gnss_noise_m = 0.5\ngnss_bias_m = 0.5\n", radius=0.7)
+    aps = [Autopilot(i + 1, airframe, sc, ManualClock(), seed=3) for i in range(3)]
+    for ap in aps:
+        ap.planning.sigma_k = sigma_k
+    return _fly_swarm(aps, 60.0, lambda me, other: True)
+
+
+def test_the_uncertainty_margin_keeps_the_true_separation_above_c(airframe, tmp_path):
+    """What k (sigma_i + sigma_j) buys: with it the vehicles refuse the too-tight triangle
+    and stay c apart in truth; with k = 0 (ages only) they close on their estimates and,
+    in truth, come within c."""
+    assert _tight_triangle(airframe, tmp_path, 2.0) >= 1.0
+    assert _tight_triangle(airframe, tmp_path, 0.0) < 1.0

@@ -11,6 +11,7 @@ import numpy as np
 from swarm_sitl.common.vehicle_api import FlightMode, Severity
 from swarm_sitl.fcs.estimator import EstimatorParams, steady_sigma
 from swarm_sitl.planning.config import PlannerParams
+from swarm_sitl.planning.margin import SIGMA_K
 from swarm_sitl.planning.onboard import FormationTarget, NeighbourTable, OnboardPlanner, PlanningInfo
 from swarm_sitl.scenario.model import SensorsSpec
 from swarm_sitl.sim.proximity import ProximitySensor, TruthSource
@@ -45,6 +46,8 @@ class PlannerGlue:
         #: the process (the bus's truth channel) or a test; None: the sensor sees nothing.
         self.truth_source: TruthSource | None = None
         self._truth_failed = False
+        #: k of the uncertainty margin k (sigma_i + sigma_j) (planning.margin.SIGMA_K).
+        self.sigma_k = SIGMA_K
         if scenario is not None:
             sensors = scenario.sensors
             if not sensors.exact_position:     # every vehicle flies the same [sensors]
@@ -104,7 +107,8 @@ class PlannerGlue:
             ap.status["proximity_seen"] = len(sensed)      # snapshot extra: vehicles in range
         return PlanningInfo(now_s=ap.time_s, own_sigma_m=own_sigma,
                             neighbour_sigma_m=self.neighbour_sigma_m, sensed=sensed,
-                            sensed_sigma_m=0.0 if sensor is None else sensor.noise_m)
+                            sensed_sigma_m=0.0 if sensor is None else sensor.noise_m,
+                            sigma_k=self.sigma_k)
 
     def on_param(self, name: str) -> None:
         """A planner parameter changed: the running planner takes it."""
