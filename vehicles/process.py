@@ -279,7 +279,7 @@ async def run_vehicle(cfg: Config, *, stdout=None) -> int:
                 NeighbourBus(args.swarm, args.sysid, cfg.router, clock, roster=roster,
                              auth=args.bus_auth, link=link, truth=truth, on_control=control))
             stack.callback(lambda: cfg.stats.update(bus=bus_stats(bus)))
-            if autopilot.planning.proximity is not None and hasattr(bus, "truth"):
+            if autopilot.planning.proximity is not None:
                 autopilot.planning.truth_source = bus     # NeighbourBus.truth(): ground truth
 
         async def announce_ready() -> None:
