@@ -163,3 +163,23 @@ def test_the_uncertainty_margin_keeps_the_true_separation_above_c(airframe, tmp_
     in truth, come within c."""
     assert _tight_triangle(airframe, tmp_path, 2.0) >= 1.0
     assert _tight_triangle(airframe, tmp_path, 0.0) < 1.0
+
+
+def test_an_injected_gps_failure_reaches_the_estimator(airframe, tmp_path):
+    """GPS OFF: no fix reaches the filter, so its sigma grows; OK again: it shrinks back.
+    GPS WRONG: the fixes the filter is given are shifted north."""
+    from swarm_sitl.sim.sensor_faults import FailureType, FailureUnit
+    sc = scenario(tmp_path, [(0.0, 0.0)], "gnss_noise_m = 0.3\n", rendezvous=(3.0, 0.0))
+    ap = Autopilot(1, airframe, sc, ManualClock(), seed=2)
+    ap.run_for(15.0, DT)
+    settled = ap.navigation.sigma_m
+    assert ap.inject_failure(FailureUnit.GPS, FailureType.OFF).result.name == "ACCEPTED"
+    ap.run_for(5.0, DT)
+    blind = ap.navigation.sigma_m
+    assert blind > 3 * settled
+    ap.inject_failure(FailureUnit.GPS, FailureType.OK)
+    ap.run_for(5.0, DT)
+    assert ap.navigation.sigma_m < blind / 2
+    nav = ap.navigation
+    ap.inject_failure(FailureUnit.GPS, FailureType.WRONG, 4.0)
+    assert nav._faulty((1.0, 2.0), 5.0) == (1.0, 6.0)

@@ -124,6 +124,8 @@ class Autopilot:
         self.modes = Modes(self)
         self.safety = Safety(self)
         self.failsafes = Failsafes(self, seed)
+        if self.navigation is not None:      # an injected GPS failure reaches the estimator
+            self.navigation.gnss_fault = self.failsafes.faults.gnss
         self.commands = CommandHandler(self)
 
     # ----------------------------------------------------------------- the commands

@@ -17,7 +17,10 @@ whose samples :meth:`EstimatedVehicle.attach_imu` taps; specific force rotated t
 swarm frame), and corrects with each new GNSS fix (sim.gnss, seeded with the vehicle's
 ``--seed``), once per autopilot tick (with several physics substeps per tick the last
 sample stands for the tick). Before the first IMU sample, or at rest, it predicts with
-zero acceleration.
+zero acceleration. An injected GPS failure (MAV_CMD_INJECT_FAILURE, ``gnss_fault``: a
+:class:`~swarm_sitl.sim.sensor_faults.GnssFault`) acts on each fix before the filter sees
+it: OFF gives no fix (the sigma grows), STUCK repeats one, WRONG shifts it north (the
+filter's innovation gate refuses a jump it cannot believe, then drifts with it).
 """
 from __future__ import annotations
 
@@ -63,6 +66,7 @@ class EstimatedVehicle:
         st = inner.state
         self.filter = PositionEstimator(self.params, st.position[:2])
         self._last_k = -1
+        self.gnss_fault = None           # a sim.sensor_faults.GnssFault, set by the autopilot
         self._accel = None               # the last IMU sample's acceleration, swarm x-y
         self._cache = None
         self.update(0.0)
@@ -88,10 +92,18 @@ class EstimatedVehicle:
         k = self.gnss.index(t)
         if k != self._last_k:
             self._last_k = k
-            f.correct(self.gnss.measure(k, truth.position))
+            f.correct(self._faulty(self.gnss.measure(k, truth.position), truth.position[2]))
         x, y, vx, vy = f.mean_xy()
         self._cache = State((x, y, truth.position[2]), (vx, vy, truth.velocity[2]), truth.euler,
                             truth.body_rates, truth.motor_speeds, truth.on_ground)
+
+    def _faulty(self, fix, z: float):
+        """A GNSS fix (x, y) or None as the injected GPS fault lets it through."""
+        fault = self.gnss_fault
+        if fix is None or fault is None or not fault.failed:
+            return fix
+        seen = fault.position((fix[0], fix[1], z))
+        return None if seen is None else (seen[0], seen[1])
 
     @property
     def sigma_m(self) -> float:
