@@ -19,6 +19,14 @@ Samples are taken at t = 0, tau, 2 tau, ...; ``converged_at_s`` is the first sam
 from which formation.converged holds at every later sample to the end of the run (None if
 it does not hold at the end). Planner step wall times (ms) are per vehicle per period:
 building the local problem plus the planner's search.
+
+Information: with a perfect network and exact sensors (the thesis) every vehicle plans
+from every true position, as above. Otherwise vehicle i plans from what
+:class:`swarm_sitl.offline.information.Information` says it knows at t: the newest
+delivered state of each neighbour, its own GNSS estimate, K_i(t) without neighbours not
+heard for the lease. It still moves by the h it chose (Y_ref = q_i + h: its controller
+tracks the displacement), so its estimate's error shifts what it sees, not how it moves.
+Truth (``positions``) judges the run.
 """
 from __future__ import annotations
 
@@ -28,6 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from swarm_sitl.offline import information
 from swarm_sitl.planning import formation as formation_mod
 from swarm_sitl.planning import PlannerParams, local_problem, make_planner
 from swarm_sitl.scenario import LOSS_KINDS
@@ -50,6 +59,8 @@ class FleetRun:
     min_separation_m: float = math.inf
     infeasible_steps: int = 0
     iterations: list[int] = field(default_factory=list)
+    samples_sent: int = 0           # (sender, receiver) bus samples decided by the radio
+    samples_delivered: int = 0      # ... and delivered (both 0 on the perfect-information path)
 
 
 def geometry_of(scenario) -> formation_mod.FormationGeometry:
@@ -118,6 +129,8 @@ def run_fleet(scenario, *, seed: int, duration_s: float | None = None, tracker=N
     ref = starts.copy()
     act = np.ones(n, dtype=bool)
     run = FleetRun(times, positions, references, costs, active)
+    info = (information.Information.for_scenario(scenario, seed)
+            if information.needed(scenario) else None)
     for k in range(T):
         for at_s, idx in losses:
             if at_s <= times[k] + 1e-9:
@@ -125,12 +138,18 @@ def run_fleet(scenario, *, seed: int, duration_s: float | None = None, tracker=N
         positions[k], references[k], active[k] = pos, ref, act
         if k == steps:
             break
+        if info is not None:
+            info.advance(float(times[k]), pos, act)
         assignment = (geometry.assign(pos, act) if geometry.assignment == "anonymous"
-                      else None)
+                      and info is None else None)
         new_ref = ref.copy()
         for i in np.flatnonzero(act):
             t0 = time.perf_counter()
-            problem = local_problem(i, pos, act, geometry, obstacles, params, assignment)
+            if info is None:
+                problem = local_problem(i, pos, act, geometry, obstacles, params, assignment)
+            else:                          # i's own view; anonymous: its own assignment
+                seen, known, _ages = info.view(i, float(times[k]), act)
+                problem = local_problem(i, seen, known, geometry, obstacles, params)
             result = planner.step(problem, rngs[i])
             run.step_ms.append((time.perf_counter() - t0) * 1e3)
             run.iterations.append(result.iterations)
@@ -140,6 +159,8 @@ def run_fleet(scenario, *, seed: int, duration_s: float | None = None, tracker=N
         ref = new_ref
         pos = tracker.advance(ref.copy(), tau) if tracker is not None else ref.copy()
         pos = np.asarray(pos, dtype=float).reshape(n, 2)
+    if info is not None:
+        run.samples_sent, run.samples_delivered = info.sent, info.delivered
     run.min_separation_m = min_separation(positions, obstacles)
     run.converged_at_s = convergence_time(times, positions, active, geometry)
     return run
