@@ -19,7 +19,9 @@ fleet into two halves (UAV1..n/2 | the rest) for ``--points`` seconds from ``--a
 Per run: convergence time on the TRUE positions (held to the end, 0.1 m, as ``swarm-sitl
 bench``), the smallest true vehicle-vehicle / vehicle-obstacle distance, the final formation
 error (largest |distance - desired| over Pd and every pair at the end, m) and the fraction of
-bus samples delivered. Per point: converged count, median and p90 convergence time beside
+bus samples delivered. ``--no-margins``: vehicles plan from old/uncertain states as the
+thesis's planner would, without the keep-out that grows with age and uncertainty
+(planning.margin). Per point: converged count, median and p90 convergence time beside
 the kinematic bound, the smallest true separation over all runs (c = safety_distance).
 Partition: the time to re-form after healing = convergence time - end of the partition (0
 when the formation never broke). Output: a markdown table on stdout (or one JSON object with
@@ -88,13 +90,13 @@ def formation_error(positions, geometry, active) -> float:
 
 def one_run(task) -> dict:
     """One seeded run of one point (a worker process's job)."""
-    name, curve, x, at_s, seed, duration = task
+    name, curve, x, at_s, seed, duration, margins = task
     from swarm_sitl.offline import fleet
     from swarm_sitl.scenario import load_scenario
 
     scenario = variant(load_scenario(name), curve, x, at_s)
     started = time.process_time()
-    run = fleet.run_fleet(scenario, seed=seed, duration_s=duration)
+    run = fleet.run_fleet(scenario, seed=seed, duration_s=duration, margins=margins)
     geometry = fleet.geometry_of(scenario)
     error = (formation_error(run.positions[-1], geometry, run.active[-1])
              if geometry.assignment == "fixed" else math.nan)
@@ -128,12 +130,12 @@ def summarise(curve: str, x: float, runs: list[dict], bound_s: float, at_s: floa
 
 
 def run_curve(curve: str, scenario_name: str, points, runs: int, seed: int, jobs: int,
-              duration: float | None, at_s: float, progress=None) -> dict:
+              duration: float | None, at_s: float, progress=None, margins: bool = True) -> dict:
     from swarm_sitl.offline.bench import bounds
     from swarm_sitl.scenario import load_scenario
 
     base = load_scenario(scenario_name)
-    tasks = [(scenario_name, curve, float(x), at_s, seed + k, duration)
+    tasks = [(scenario_name, curve, float(x), at_s, seed + k, duration, margins)
              for x in points for k in range(runs)]
     results: list[dict] = []
     started = time.monotonic()
@@ -154,7 +156,7 @@ def run_curve(curve: str, scenario_name: str, points, runs: int, seed: int, jobs
     return {"curve": curve, "scenario": scenario_name, "runs_per_point": runs, "seed": seed,
             "safety_distance_m": base.planner.safety_distance, "at_s": at_s,
             "duration_s": results[0]["duration_s"] if results else None,
-            "wall_s": time.monotonic() - started, "jobs": jobs,
+            "wall_s": time.monotonic() - started, "jobs": jobs, "margins": margins,
             "load_average": os.getloadavg(), "points": rows}
 
 
@@ -236,6 +238,8 @@ def main(argv=None) -> int:
                         help="simulated seconds per run (default: the scenario's)")
     parser.add_argument("--at", type=float, default=100.0, metavar="S",
                         help="partition: when it starts, swarm seconds (default 100)")
+    parser.add_argument("--no-margins", action="store_true",
+                        help="plan without the age/uncertainty margin (planning.margin)")
     parser.add_argument("--figures", type=Path, default=FIGURES, help="PNG folder")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args(argv)
@@ -245,7 +249,7 @@ def main(argv=None) -> int:
     points = args.points or DEFAULT_POINTS[args.curve]
     progress = lambda k, n: print(f"\r{k}/{n} runs", end="", file=sys.stderr, flush=True)  # noqa: E731
     result = run_curve(args.curve, args.scenario, points, args.runs, args.seed, args.jobs,
-                       args.duration, args.at, progress)
+                       args.duration, args.at, progress, margins=not args.no_margins)
     print(file=sys.stderr)
     path = plot(result, args.figures).resolve()
     result["figure"] = str(path.relative_to(ROOT) if path.is_relative_to(ROOT) else path)

@@ -98,9 +98,11 @@ def convergence_time(times, positions, active, geometry, tol: float = 0.1) -> fl
 
 
 def run_fleet(scenario, *, seed: int, duration_s: float | None = None, tracker=None,
-              params: PlannerParams | None = None) -> FleetRun:
+              params: PlannerParams | None = None, margins: bool = True) -> FleetRun:
     """Fly ``scenario`` (a :class:`swarm_sitl.scenario.Scenario`, duck-typed) with per-vehicle random
-    streams spawned from ``seed``; ``params`` overrides scenario.planner."""
+    streams spawned from ``seed``; ``params`` overrides scenario.planner. ``margins`` False
+    plans from old/uncertain information without the age and uncertainty margin
+    (planning.margin), as the thesis's planner would."""
     params = params if params is not None else scenario.planner
     geometry = geometry_of(scenario)
     n = geometry.n
@@ -148,8 +150,9 @@ def run_fleet(scenario, *, seed: int, duration_s: float | None = None, tracker=N
             if info is None:
                 problem = local_problem(i, pos, act, geometry, obstacles, params, assignment)
             else:                          # i's own view; anonymous: its own assignment
-                seen, known, _ages = info.view(i, float(times[k]), act)
-                problem = local_problem(i, seen, known, geometry, obstacles, params)
+                view = info.view(i, float(times[k]), act)
+                problem = local_problem(i, view.positions, view.known, geometry, obstacles,
+                                        params, **(view.margin_arguments() if margins else {}))
             result = planner.step(problem, rngs[i])
             run.step_ms.append((time.perf_counter() - t0) * 1e3)
             run.iterations.append(result.iterations)

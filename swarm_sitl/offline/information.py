@@ -22,9 +22,12 @@ what the networked swarm (``swarm-sitl up``) gets:
 - **GNSS** (:class:`swarm_sitl.sim.gnss.Gnss`, seed = the run seed, per sysid): a vehicle's
   own position estimate is its true position plus the error of its last valid fix (a
   dropout holds the last error: the IMU bridges the gap, modelled as perfect);
-- **proximity** (``proximity_range_m`` > 0): j within that range of i's true position is
-  seen directly, at its true position plus N(0, proximity_noise_m^2) per axis, age 0, on a
-  channel the radio does not touch.
+- **proximity** (``proximity_range_m`` > 0, :class:`swarm_sitl.sim.proximity.ProximitySensor`
+  on the true positions): j within that range is seen directly, at i's own estimate plus
+  the measured relative position, age 0, on a channel the radio does not touch;
+- **the planner's margin**: :meth:`View.margin_arguments` gives each position's age and
+  1-sigma error (GNSS: sqrt(noise^2 + bias^2); proximity adds its noise) to
+  ``local_problem`` (planning.margin), so the keep-out grows with old or uncertain states.
 
 Determinism: every draw is a pure function of (seed, sysids, sample time), so a run with
 seed s sees the same losses as ``swarm-sitl up --seed s``. Units: metres (swarm ENU),
@@ -34,18 +37,35 @@ from __future__ import annotations
 
 import heapq
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 from swarm_sitl.sim.gnss import Gnss, GnssParams
-from swarm_sitl.sim.radio import LinkModel, uniform
+from swarm_sitl.sim.proximity import ProximitySensor
+from swarm_sitl.sim.radio import LinkModel
 
 #: The vehicles' default bus rate (vehicles.bus_link.default_bus_rate, which this layer
 #: cannot import): 10 Hz, fewer so that one vehicle decodes at most 200 states/s, >= 2 Hz.
 BUS_RATE_HZ, BUS_DELIVERIES_PER_S, BUS_MIN_RATE_HZ = 10.0, 200.0, 2.0
 DEFAULT_LEASE_S = 2.0
-_PROXIMITY_STREAM = 0x7072         # keeps the proximity sensor's draws apart (receiver field)
+#: Age (s) given to the planner for a vehicle never heard: its margin is capped anyway
+#: (planning.margin.LOST_MARGIN_CAP_M); the planner wants finite ages.
+NEVER_HEARD_AGE_S = 1e6
 _EPS = 1e-9
+
+
+class View(NamedTuple):
+    """What vehicle i plans with: positions (n,2) m; K_i(t) membership (n,); ages (n,) s
+    (inf: never heard); sigmas (n,) m, each position's 1-sigma error per axis."""
+    positions: np.ndarray
+    known: np.ndarray
+    ages: np.ndarray
+    sigmas: np.ndarray
+
+    def margin_arguments(self) -> dict:
+        """``ages``/``sigmas`` keywords of planning.local_problem (its information margin)."""
+        return {"ages": np.minimum(self.ages, NEVER_HEARD_AGE_S), "sigmas": self.sigmas}
 
 
 def bus_rate(n_vehicles: int) -> float:
@@ -106,8 +126,13 @@ class Information:
         self.model, self.sysids = model, tuple(int(s) for s in sysids)
         n = len(self.sysids)
         self.n, self.rate_hz, self.lease_s, self.seed = n, float(rate_hz), float(lease_s), int(seed)
-        self.own = OwnPosition(gnss or GnssParams(), seed=seed, sysids=self.sysids)
-        self.proximity_range_m, self.proximity_noise_m = proximity_range_m, proximity_noise_m
+        gnss = gnss or GnssParams()
+        self.own = OwnPosition(gnss, seed=seed, sysids=self.sysids)
+        self.sigma_m = math.hypot(gnss.noise_m, gnss.bias_m)
+        self.proximity = [ProximitySensor(proximity_range_m, proximity_noise_m, seed=seed,
+                                          sysid=s) for s in self.sysids] \
+            if proximity_range_m > 0.0 else None
+        self.proximity_sigma_m = math.hypot(self.sigma_m, proximity_noise_m)
         starts = np.asarray(starts, dtype=float).reshape(n, 2)
         self.belief = np.repeat(starts[None], n, axis=0)       # belief[i, j]: j's position
         self.sent_at = np.full((n, n), -math.inf)             # send time of that sample
@@ -169,33 +194,24 @@ class Information:
         ex, ey = self.own.error(i, t_s)
         return self._true[i] + (ex, ey)
 
-    def view(self, i: int, t_s: float, active) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(positions (n,2), K_i(t) membership (n,), ages (n,) s) as vehicle i sees them.
-
-        Row i is i's own estimate (age 0); a neighbour not heard within the lease, or lost
-        (``active`` False), is out of K_i(t) and stays where i last knew it."""
+    def view(self, i: int, t_s: float, active) -> View:
+        """What vehicle i sees at t_s (:class:`View`). Row i is its own estimate (age 0); a
+        neighbour not heard within the lease, or lost (``active`` False), is out of K_i(t)
+        and stays where i last knew it."""
         act = np.asarray(active, dtype=bool)
         pos = self.belief[i].copy()
         ages = t_s - self.sent_at[i]
+        sigmas = np.full(self.n, self.sigma_m)
         fresh = act & (t_s - self.heard_at[i] <= self.lease_s + _EPS)
-        if self.proximity_range_m > 0.0:
-            self._sense(i, t_s, act, pos, ages, fresh)
         pos[i] = self.own_position(i, t_s)
         ages[i], fresh[i] = 0.0, bool(act[i])
-        return pos, fresh, ages
-
-    def _sense(self, i, t_s, act, pos, ages, fresh) -> None:
-        """The proximity sensor: active vehicles within range, seen directly (truth + noise)."""
-        d = np.linalg.norm(self._true - self._true[i], axis=1)
-        t_ms = int(round(t_s * 1000.0))
-        for j in np.flatnonzero(act & (d <= self.proximity_range_m)):
-            if j == i:
-                continue
-            noise = (0.0, 0.0)
-            if self.proximity_noise_m > 0.0:
-                u = [uniform(self.seed, self.sysids[i], _PROXIMITY_STREAM + self.sysids[j],
-                             t_ms, k) for k in range(4)]
-                noise = tuple(self.proximity_noise_m * math.sqrt(-2.0 * math.log(1.0 - u[2 * a]))
-                              * math.cos(2.0 * math.pi * u[2 * a + 1]) for a in range(2))
-            pos[j] = self._true[j] + noise
-            ages[j], fresh[j] = 0.0, True
+        if self.proximity is not None:
+            truth = {self.sysids[j]: (self._true[j, 0], self._true[j, 1], 0.0, t_s)
+                     for j in np.flatnonzero(act)}
+            index = {s: j for j, s in enumerate(self.sysids)}
+            seen = self.proximity[i].sense(t_s, (self._true[i, 0], self._true[i, 1], 0.0), truth)
+            for sysid, detection in seen.items():
+                j = index[sysid]
+                pos[j] = pos[i] + detection.relative_xy
+                ages[j], fresh[j], sigmas[j] = 0.0, True, self.proximity_sigma_m
+        return View(pos, fresh, ages, sigmas)

@@ -58,6 +58,6 @@ def test_summaries_count_the_runs_and_the_re_formation_after_healing():
 
 
 def test_one_run_reports_what_the_fleet_flew():
-    out = bn.one_run(("six-agents", "loss", 0.5, 100.0, 3, 5.0))
+    out = bn.one_run(("six-agents", "loss", 0.5, 100.0, 3, 5.0, True))
     assert out["duration_s"] == 5.0 and out["converged_at_s"] is None
     assert 0.4 < out["delivered"] < 0.6 and out["min_separation_m"] > 1.0

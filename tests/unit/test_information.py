@@ -32,11 +32,11 @@ def test_bus_rate_is_the_vehicles_default():
 def test_a_perfect_link_delivers_every_sample_at_once():
     k = info()
     k.advance(0.0, STARTS, ALL)
-    pos, known, ages = k.view(0, 0.0, ALL)
+    pos, known, ages, _ = k.view(0, 0.0, ALL)
     assert np.array_equal(pos, STARTS) and known.all() and np.array_equal(ages, np.zeros(3))
     moved = STARTS + [[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]]
     k.advance(1.0, moved, ALL)
-    pos, known, ages = k.view(2, 1.0, ALL)
+    pos, known, ages, _ = k.view(2, 1.0, ALL)
     assert np.array_equal(pos, moved) and known.all() and np.array_equal(ages, np.zeros(3))
     assert k.sent == k.delivered == 11 * 6            # samples 0..10 of 3 senders to 2 each
 
@@ -44,11 +44,11 @@ def test_a_perfect_link_delivers_every_sample_at_once():
 def test_latency_delays_each_sample_and_positions_are_linear_between_steps():
     k = info(LinkModel(base=LinkParams(latency_s=0.5)))
     k.advance(0.0, STARTS, ALL)
-    pos, known, _ = k.view(0, 0.0, ALL)
+    pos, known, _, _ = k.view(0, 0.0, ALL)
     assert not known[1:].any() and np.array_equal(pos, STARTS)   # nothing arrived yet
     moved = STARTS + [[0.0, 0.0], [2.0, 0.0], [0.0, 0.0]]
     k.advance(1.0, moved, ALL)
-    pos, known, ages = k.view(0, 1.0, ALL)
+    pos, known, ages, _ = k.view(0, 1.0, ALL)
     assert known.all()
     assert ages[1] == pytest.approx(0.5)                          # sent at 0.5, held from 1.0
     assert pos[1] == pytest.approx([4.0, 0.0])                    # halfway through its step
@@ -64,10 +64,10 @@ def test_a_partitioned_neighbour_is_dropped_after_the_lease_and_rejoins_when_hea
         k.advance(float(t), p, ALL)
         seen[t] = k.view(0, float(t), ALL)
     assert seen[2][1][1] and seen[2][2][1] == pytest.approx(1.1)  # still within the lease
-    pos, known, ages = seen[3]
+    pos, known, ages, _ = seen[3]
     assert not known[1] and not known[2]        # 3 - 0.9 > 2 s: out of K_1(t) ...
     assert pos[1] == pytest.approx([3.0, 0.95]) and ages[1] == pytest.approx(2.1)  # ... kept
-    pos, known, ages = seen[5]
+    pos, known, ages, _ = seen[5]
     assert known.all() and ages[1] == 0.0       # heard again at 5 s: rejoined
     assert k.view(1, 3.0, ALL)[1][2]            # the group 2-3 still hears itself
 
@@ -76,7 +76,7 @@ def test_a_lost_vehicle_stops_publishing_and_is_out_of_every_k():
     k = info()
     act = np.array([True, False, True])
     k.advance(0.0, STARTS, act)
-    pos, known, _ = k.view(0, 0.0, act)
+    pos, known, _, _ = k.view(0, 0.0, act)
     assert not known[1] and known[2] and k.sent == 2
 
 
@@ -104,7 +104,7 @@ def test_the_proximity_sensor_sees_a_cut_off_neighbour_nearby():
     k = info(LinkModel(faults=(cut,)), proximity_range_m=3.5, proximity_noise_m=0.1, seed=2)
     for t in range(4):
         k.advance(float(t), STARTS, ALL)
-    pos, known, ages = k.view(0, 3.0, ALL)
+    pos, known, ages, _ = k.view(0, 3.0, ALL)
     assert known[1] and not known[2] and ages[1] == 0.0           # 3 m away, not 4 m
     assert 0 < np.linalg.norm(pos[1] - STARTS[1]) < 0.5
 
@@ -145,3 +145,14 @@ def test_a_lossy_network_changes_the_flight_but_not_the_perfect_one():
     a = fleet.run_fleet(s, seed=3, duration_s=10.0)
     b = fleet.run_fleet(lossy, seed=3, duration_s=10.0)
     assert not np.array_equal(a.positions, b.positions)
+
+
+def test_the_view_gives_the_planner_each_positions_age_and_uncertainty():
+    k = info(LinkModel(base=LinkParams(latency_s=0.5)), gnss=GnssParams(noise_m=0.3, bias_m=0.4))
+    k.advance(0.0, STARTS, ALL)
+    args = k.view(0, 0.0, ALL).margin_arguments()
+    assert args["ages"][0] == 0.0 and np.isfinite(args["ages"]).all()   # never heard: capped
+    assert args["ages"][1] == information.NEVER_HEARD_AGE_S
+    assert args["sigmas"] == pytest.approx([0.5, 0.5, 0.5])
+    k.advance(1.0, STARTS, ALL)
+    assert k.view(0, 1.0, ALL).margin_arguments()["ages"][1:] == pytest.approx([0.5, 0.5])
