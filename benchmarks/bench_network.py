@@ -25,7 +25,7 @@ thesis's planner would, without the keep-out that grows with age and uncertainty
 the kinematic bound, the smallest true separation over all runs (c = safety_distance).
 Partition: the time to re-form after healing = convergence time - end of the partition (0
 when the formation never broke). Output: a markdown table on stdout (or one JSON object with
-``--json``) and ``benchmarks/figures/network_<curve>_<scenario>.png``.
+``--json``) and ``benchmarks/figures/network_<curve>_<scenario>[_no-margins].png``.
 """
 from __future__ import annotations
 
@@ -100,11 +100,19 @@ def one_run(task) -> dict:
     geometry = fleet.geometry_of(scenario)
     error = (formation_error(run.positions[-1], geometry, run.active[-1])
              if geometry.assignment == "fixed" else math.nan)
-    return {"x": x, "seed": seed, "converged_at_s": run.converged_at_s,
+    out = {"x": x, "seed": seed, "converged_at_s": run.converged_at_s,
             "min_separation_m": run.min_separation_m, "final_error_m": error,
             "delivered": (run.samples_delivered / run.samples_sent if run.samples_sent else 1.0),
             "cpu_s": time.process_time() - started,
             "duration_s": float(run.times[-1])}
+    if curve == "partition" and geometry.assignment == "fixed":   # the run over time
+        P = run.positions
+        d = np.linalg.norm(P[:, :, None] - P[:, None], axis=3)
+        d[:, np.arange(P.shape[1]), np.arange(P.shape[1])] = np.inf
+        out["series"] = {"t": run.times.tolist(), "min_sep": d.min(axis=(1, 2)).tolist(),
+                         "error": [formation_error(P[k], geometry, run.active[k])
+                                   for k in range(len(run.times))]}
+    return out
 
 
 def summarise(curve: str, x: float, runs: list[dict], bound_s: float, at_s: float) -> dict:
@@ -157,7 +165,8 @@ def run_curve(curve: str, scenario_name: str, points, runs: int, seed: int, jobs
             "safety_distance_m": base.planner.safety_distance, "at_s": at_s,
             "duration_s": results[0]["duration_s"] if results else None,
             "wall_s": time.monotonic() - started, "jobs": jobs, "margins": margins,
-            "load_average": os.getloadavg(), "points": rows}
+            "load_average": os.getloadavg(), "points": rows,
+            "series": [r["series"] for r in results if "series" in r]}
 
 
 def markdown(result: dict) -> str:
@@ -185,6 +194,8 @@ def plot(result: dict, out_dir: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    if result.get("series"):
+        return plot_partition(result, out_dir)
     pts = result["points"]
     big = max((p["x"] for p in pts if p["x"] is not None), default=1.0)
     xs = np.array([p["x"] if p["x"] is not None else 1.5 * big for p in pts], dtype=float)
@@ -193,9 +204,12 @@ def plot(result: dict, out_dir: Path) -> Path:
     a1.plot(xs, [nan(p["median_s"]) for p in pts], "o-", label="median")
     a1.plot(xs, [nan(p["p90_s"]) for p in pts], "s--", label="p90")
     a1.axhline(pts[0]["kinematic_bound_s"], color="k", lw=0.8, ls=":", label="kinematic bound")
-    for x, p in zip(xs, pts):
-        a1.annotate(f"{p['converged']}/{p['runs']}", (x, nan(p["median_s"])),
-                    textcoords="offset points", xytext=(0, 6), fontsize=8, ha="center")
+    for x, p in zip(xs, pts):               # converged count; at the bound when none did
+        y = p["median_s"] if p["median_s"] is not None else p["kinematic_bound_s"]
+        a1.annotate(f"{p['converged']}/{p['runs']}", (x, y), textcoords="offset points",
+                    xytext=(0, 6), fontsize=8, ha="center",
+                    color="k" if p["median_s"] is not None else "r")
+    a1.set_xlim(xs.min() - 0.05 * np.ptp(xs) - 1e-3, xs.max() + 0.05 * np.ptp(xs) + 1e-3)
     a1.set_ylabel("convergence time (s), converged runs")
     a2.plot(xs, [p["min_separation_m"] for p in pts], "o-", label="smallest over runs")
     a2.plot(xs, [p["median_min_separation_m"] for p in pts], "s--", label="median of runs")
@@ -206,13 +220,50 @@ def plot(result: dict, out_dir: Path) -> Path:
                                                  if any(p["x"] is None for p in pts) else ""))
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    fig.suptitle(f"{result['scenario']}: {result['curve']}, {result['runs_per_point']} runs/point")
-    fig.tight_layout()
+    fig.suptitle(f"{result['scenario']}: {result['curve']}, {result['runs_per_point']} runs/point, "
+                 f"information margin {'on' if result.get('margins', False) else 'off'}")
+    return _save(fig, result, out_dir)
+
+
+def _save(fig, result: dict, out_dir: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    suffix = "" if result.get("margins", False) else "_no-margins"
     out_dir.mkdir(parents=True, exist_ok=True)
-    path = out_dir / f"network_{result['curve']}_{result['scenario']}.png"
+    path = out_dir / f"network_{result['curve']}_{result['scenario']}{suffix}.png"
+    fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
+
+
+def plot_partition(result: dict, out_dir: Path) -> Path:
+    """Formation error and smallest true separation against time, every run, the cut shaded."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    for s in result["series"]:
+        a1.plot(s["t"], s["error"], lw=0.8, alpha=0.6)
+        a2.plot(s["t"], s["min_sep"], lw=0.8, alpha=0.6)
+    length = result["points"][0]["x"]
+    for ax in (a1, a2):
+        ax.axvspan(result["at_s"], result["at_s"] + length, color="0.85", label="partition")
+        ax.set_xlabel("time (s)")
+        ax.grid(alpha=0.3)
+    a1.axhline(0.1, color="k", lw=0.8, ls=":", label="0.1 m (converged)")
+    a1.set_yscale("log")
+    a1.set_ylabel("formation error, largest |d - dd| (m)")
+    a2.axhline(result["safety_distance_m"], color="r", lw=0.8, ls=":", label="c")
+    a2.set_ylabel("smallest TRUE separation (m)")
+    a1.legend(fontsize=8)
+    a2.legend(fontsize=8)
+    fig.suptitle(f"{result['scenario']}: 2-group partition {result['at_s']:g}-"
+                 f"{result['at_s'] + length:g} s, {len(result['series'])} runs, information "
+                 f"margin {'on' if result.get('margins', False) else 'off'}")
+    return _save(fig, result, out_dir)
 
 
 def parse_points(text: str) -> tuple[float, ...]:

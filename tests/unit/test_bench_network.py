@@ -61,3 +61,11 @@ def test_one_run_reports_what_the_fleet_flew():
     out = bn.one_run(("six-agents", "loss", 0.5, 100.0, 3, 5.0, True))
     assert out["duration_s"] == 5.0 and out["converged_at_s"] is None
     assert 0.4 < out["delivered"] < 0.6 and out["min_separation_m"] > 1.0
+
+
+def test_a_partition_run_keeps_its_separation_and_error_over_time():
+    out = bn.one_run(("six-agents", "partition", 2.0, 1.0, 0, 4.0, True))
+    series = out["series"]
+    assert series["t"] == [0.0, 1.0, 2.0, 3.0, 4.0]
+    assert min(series["min_sep"]) == pytest.approx(out["min_separation_m"])
+    assert series["error"][-1] == pytest.approx(out["final_error_m"])
