@@ -156,3 +156,16 @@ def test_the_view_gives_the_planner_each_positions_age_and_uncertainty():
     assert args["sigmas"] == pytest.approx([0.5, 0.5, 0.5])
     k.advance(1.0, STARTS, ALL)
     assert k.view(0, 1.0, ALL).margin_arguments()["ages"][1:] == pytest.approx([0.5, 0.5])
+
+
+def test_the_example_scenarios_carry_realistic_values_and_the_thesis_ones_none():
+    lossy = load_scenario("six-agents-lossy").network.link
+    assert (lossy.loss, lossy.latency_s, lossy.jitter_s) == (0.3, 0.2, 0.05)
+    gnss = load_scenario("six-agents-gnss").sensors
+    assert (gnss.gnss_noise_m, gnss.gnss_bias_m) == (0.5, 0.5)
+    (cut,) = load_scenario("six-agents-partition").network.faults
+    assert cut.groups == ((1, 2, 3), (4, 5, 6)) and cut.until_s - cut.at_s == 20.0
+    big = load_scenario("ten-agents-obstacles")
+    assert big.n >= 10 and len(big.obstacles) >= 1 and not information.needed(big)
+    for name in ("six-agents", "six-agents-obstacle", "two-agents", "one-agent"):
+        assert not information.needed(load_scenario(name)), name
