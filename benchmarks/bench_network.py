@@ -21,7 +21,8 @@ bench``), the smallest true vehicle-vehicle / vehicle-obstacle distance, the fin
 error (largest |distance - desired| over Pd and every pair at the end, m) and the fraction of
 bus samples delivered. ``--no-margins``: vehicles plan from old/uncertain states as the
 thesis's planner would, without the keep-out that grows with age and uncertainty
-(planning.margin). Per point: converged count, median and p90 convergence time beside
+(planning.margin). ``--proximity M``: every vehicle also sees the others within M metres
+directly (``[sensors] proximity_range_m``), beside the radio. Per point: converged count, median and p90 convergence time beside
 the kinematic bound, the smallest true separation over all runs (c = safety_distance).
 Partition: the time to re-form after healing = convergence time - end of the partition (0
 when the formation never broke). Output: a markdown table on stdout (or one JSON object with
@@ -90,11 +91,14 @@ def formation_error(positions, geometry, active) -> float:
 
 def one_run(task) -> dict:
     """One seeded run of one point (a worker process's job)."""
-    name, curve, x, at_s, seed, duration, margins = task
+    name, curve, x, at_s, seed, duration, margins, *extra = task
+    proximity_m = extra[0] if extra else 0.0
     from swarm_sitl.offline import fleet
     from swarm_sitl.scenario import load_scenario
 
     scenario = variant(load_scenario(name), curve, x, at_s)
+    if proximity_m > 0.0:
+        scenario = replace(scenario, sensors=replace(scenario.sensors, proximity_range_m=proximity_m))
     started = time.process_time()
     run = fleet.run_fleet(scenario, seed=seed, duration_s=duration, margins=margins)
     geometry = fleet.geometry_of(scenario)
@@ -138,12 +142,13 @@ def summarise(curve: str, x: float, runs: list[dict], bound_s: float, at_s: floa
 
 
 def run_curve(curve: str, scenario_name: str, points, runs: int, seed: int, jobs: int,
-              duration: float | None, at_s: float, progress=None, margins: bool = True) -> dict:
+              duration: float | None, at_s: float, progress=None, margins: bool = True,
+              proximity_m: float = 0.0) -> dict:
     from swarm_sitl.offline.bench import bounds
     from swarm_sitl.scenario import load_scenario
 
     base = load_scenario(scenario_name)
-    tasks = [(scenario_name, curve, float(x), at_s, seed + k, duration, margins)
+    tasks = [(scenario_name, curve, float(x), at_s, seed + k, duration, margins, proximity_m)
              for x in points for k in range(runs)]
     results: list[dict] = []
     started = time.monotonic()
@@ -165,6 +170,7 @@ def run_curve(curve: str, scenario_name: str, points, runs: int, seed: int, jobs
             "safety_distance_m": base.planner.safety_distance, "at_s": at_s,
             "duration_s": results[0]["duration_s"] if results else None,
             "wall_s": time.monotonic() - started, "jobs": jobs, "margins": margins,
+            "proximity_m": proximity_m,
             "load_average": os.getloadavg(), "points": rows,
             "series": [r["series"] for r in results if "series" in r]}
 
@@ -228,7 +234,8 @@ def plot(result: dict, out_dir: Path) -> Path:
 def _save(fig, result: dict, out_dir: Path) -> Path:
     import matplotlib.pyplot as plt
 
-    suffix = "" if result.get("margins", False) else "_no-margins"
+    suffix = ("" if result.get("margins", False) else "_no-margins") + (
+        f"_proximity{result['proximity_m']:g}m" if result.get("proximity_m") else "")
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / f"network_{result['curve']}_{result['scenario']}{suffix}.png"
     fig.tight_layout()
@@ -262,7 +269,8 @@ def plot_partition(result: dict, out_dir: Path) -> Path:
     a2.legend(fontsize=8)
     fig.suptitle(f"{result['scenario']}: 2-group partition {result['at_s']:g}-"
                  f"{result['at_s'] + length:g} s, {len(result['series'])} runs, information "
-                 f"margin {'on' if result.get('margins', False) else 'off'}")
+                 f"margin {'on' if result.get('margins', False) else 'off'}"
+                 + (f", proximity {result['proximity_m']:g} m" if result.get("proximity_m") else ""))
     return _save(fig, result, out_dir)
 
 
@@ -291,6 +299,8 @@ def main(argv=None) -> int:
                         help="partition: when it starts, swarm seconds (default 100)")
     parser.add_argument("--no-margins", action="store_true",
                         help="plan without the age/uncertainty margin (planning.margin)")
+    parser.add_argument("--proximity", type=float, default=0.0, metavar="M",
+                        help="give every vehicle a proximity sensor of this range, m (default none)")
     parser.add_argument("--figures", type=Path, default=FIGURES, help="PNG folder")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args(argv)
@@ -300,7 +310,8 @@ def main(argv=None) -> int:
     points = args.points or DEFAULT_POINTS[args.curve]
     progress = lambda k, n: print(f"\r{k}/{n} runs", end="", file=sys.stderr, flush=True)  # noqa: E731
     result = run_curve(args.curve, args.scenario, points, args.runs, args.seed, args.jobs,
-                       args.duration, args.at, progress, margins=not args.no_margins)
+                       args.duration, args.at, progress, margins=not args.no_margins,
+                       proximity_m=args.proximity)
     print(file=sys.stderr)
     path = plot(result, args.figures).resolve()
     result["figure"] = str(path.relative_to(ROOT) if path.is_relative_to(ROOT) else path)
