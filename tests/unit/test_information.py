@@ -169,3 +169,10 @@ def test_the_example_scenarios_carry_realistic_values_and_the_thesis_ones_none()
     assert big.n >= 10 and len(big.obstacles) >= 1 and not information.needed(big)
     for name in ("six-agents", "six-agents-obstacle", "two-agents", "one-agent"):
         assert not information.needed(load_scenario(name)), name
+
+
+def test_the_lease_is_the_scenarios_when_it_has_one():
+    from types import SimpleNamespace
+    s = load_scenario("six-agents")
+    assert information.lease_of(s) == information.DEFAULT_LEASE_S == 2.0
+    assert information.lease_of(SimpleNamespace(network=SimpleNamespace(lease_s=0.5))) == 0.5
