@@ -274,6 +274,8 @@ def default_streams(dialect: ModuleType) -> dict[int, Stream]:
         ("NAMED_VALUE_INT", neighbour_count, 1.0),
         ("MISSION_CURRENT", mission_current, 1.0),
     ]
+    from swarm_sitl.mavlink import sensor_streams       # it builds on StreamContext, above
+    table += sensor_streams.table()                      # on request only (rate 0 = off)
     return {getattr(dialect, f"MAVLINK_MSG_ID_{name}"): Stream(name, getattr(dialect, f"MAVLINK_MSG_ID_{name}"), fn, hz)
             for name, fn, hz in table}
 

@@ -234,6 +234,7 @@ class Autopilot:
                    "isolated_motors": self.isolated_motors,
                    "detection_latency_s": tuple(latencies.get(m) for m in self.isolated_motors),
                    "fdi_cpu_s": round(self.fdi.cpu_s, 4), "terminated": self.terminated,
+                   "imu": self.fdi.last_sample,
                    "descending_on_failure": self.descending_on_failure,
                    "formation_cost": None if p is None else p.last_cost,
                    "planner_steps": 0 if p is None else p.steps, **self.status},

@@ -69,6 +69,7 @@ class OnboardFdi:
         self._pending = 0.0
         self.cpu_s = 0.0
         self.substeps = 0
+        self.last_sample = None     # the latest ImuSample (MAVLink HIGHRES_IMU / SCALED_IMU)
 
     @property
     def failed_motors(self) -> tuple[int, ...]:
@@ -87,7 +88,7 @@ class OnboardFdi:
             k += 1
             now = self.time_s = t + k * h
             c0 = time.process_time()
-            sample = self.imu.sample(now, v.state)
+            sample = self.last_sample = self.imu.sample(now, v.state)
             declared = self.detector.update_all(now, sample, commanded_speeds(v))
             self.cpu_s += time.process_time() - c0
             if declared:
