@@ -39,6 +39,20 @@ GF_ACTIONS = (GF_ACTION_NONE, GF_ACTION_WARN, GF_ACTION_HOLD, GF_ACTION_RTL, GF_
 
 DEFAULT_TAKEOFF_ALT_M = 2.5
 
+#: NAV_RCL_ACT values (PX4's numbering; 0 "disabled" holds here too: a vehicle without
+#: sticks must do something).
+RCL_ACT_DISABLED, RCL_ACT_HOLD, RCL_ACT_RTL, RCL_ACT_LAND = 0, 1, 2, 3
+
+#: Manual (position) control and its loss failsafe, PX4 names and defaults:
+#: name -> (default, minimum, maximum, kind, description).
+MANUAL_PARAMS: dict[str, tuple[float, float, float, str, str]] = {
+    "COM_RC_LOSS_T": (0.5, 0.1, 35.0, "REAL32", "manual control loss timeout, wall s; then NAV_RCL_ACT"),
+    "NAV_RCL_ACT": (RCL_ACT_RTL, 0, 3, "INT32", "manual control lost in POSCTL: 0/1 hold, 2 RTL, 3 land"),
+    "MPC_VEL_MANUAL": (10.0, 0.5, 20.0, "REAL32", "POSCTL: horizontal speed at full stick, m/s"),
+    "MPC_MAN_Y_MAX": (150.0, 0.0, 400.0, "REAL32", "POSCTL: yaw rate at full stick, deg/s"),
+    "MPC_HOLD_DZ": (0.1, 0.0, 0.5, "REAL32", "POSCTL: stick dead zone, fraction of full stick"),
+}
+
 #: Setpoint limits, PX4 names and defaults: name -> (default, minimum, maximum, description).
 LIMIT_PARAMS: dict[str, tuple[float, float, float, str]] = {
     "MPC_XY_VEL_MAX": (12.0, 0.5, 20.0, "horizontal speed limit of every setpoint, m/s"),
@@ -213,6 +227,8 @@ def vehicle_parameters(sysid: int, *, planner: PlannerParams | None = None, gain
     ])
     for name, (default, lo, hi, text) in LIMIT_PARAMS.items():
         table.add(Parameter(name, default, lo, hi, description=text))
+    for name, (default, lo, hi, kind, text) in MANUAL_PARAMS.items():
+        table.add(Parameter(name, default, lo, hi, kind, description=text))
     for name, (field, kind, lo, hi, text) in PLANNER_PARAMS.items():
         table.add(Parameter(name, _planner_value(planner, field), lo, hi, kind, description=text))
     if gains is not None:
@@ -229,3 +245,9 @@ def check_gf_action(value: float) -> int:
     """GF_ACTION as an int (0..5, PX4's); anything else falls back to RTL."""
     action = int(value)
     return action if action in GF_ACTIONS else GF_ACTION_RTL
+
+
+def check_rcl_action(value: float) -> int:
+    """NAV_RCL_ACT as an int (0..3); anything else falls back to RTL (PX4's default)."""
+    action = int(value) if math.isfinite(value) else RCL_ACT_RTL
+    return action if action in (RCL_ACT_DISABLED, RCL_ACT_HOLD, RCL_ACT_RTL, RCL_ACT_LAND) else RCL_ACT_RTL

@@ -28,6 +28,8 @@ class FlightMode(enum.Enum):
     LAND = "land"              # descend, disarm on touchdown
     RTL = "rtl"                # climb/fly to home at the RTL altitude, then LAND
     MISSION = "mission"        # fly the uploaded mission (swarm_sitl.common.mission)
+    ORBIT = "orbit"            # circle a point (MAV_CMD_DO_ORBIT)
+    POSCTL = "posctl"          # position control from MANUAL_CONTROL sticks
 
 
 class LandedState(enum.Enum):
@@ -145,6 +147,15 @@ class VehicleControl(Protocol):
                         radius_m: float | None = None) -> Outcome: ...
 
     def stop_formation(self) -> Outcome: ...
+
+    def orbit(self, centre_m: Vec3, radius_m: float, velocity_mps: float | None = None,
+              yaw_behaviour: int = 0) -> Outcome:
+        """Circle ``centre_m`` (NaN component: keep current); radius > 0 clockwise."""
+        ...
+
+    def manual_control(self, x: float, y: float, z: float, r: float) -> Outcome:
+        """One MANUAL_CONTROL input (x, y, r -1000..1000, z 0..1000)."""
+        ...
 
     def inject_motor_failure(self, motor: int, thrust_factor: float = 0.0) -> Outcome:
         """``motor`` 1..6; ``thrust_factor`` 0.0 (off) .. 1.0 (healthy)."""

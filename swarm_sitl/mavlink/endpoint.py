@@ -60,7 +60,7 @@ from typing import Mapping
 from swarm_sitl.common.clock import Clock, sleep_wall, wall_now
 from swarm_sitl.common.frames import DEFAULT_ORIGIN, check_origin
 from swarm_sitl.mavlink import (budget, commands, ftp, links, missions, mode_setting, modes,
-                               offboard, params_protocol, ports, streams, transport)
+                               nav_commands, offboard, params_protocol, ports, streams, transport)
 from swarm_sitl.mavlink import signing as sg
 from swarm_sitl.mavlink.context import Address, Sender
 from swarm_sitl.common.param_table import Parameter, ParamTable
@@ -140,9 +140,10 @@ class MavlinkEndpoint:
                 raise ValueError(f"stream_rates: unknown stream {name!r} (known: {', '.join(by_name)})")
             rates[by_name[name]] = float(hz)
         self.schedule = streams.StreamSchedule(rates)
-        self.command_handlers = {**commands.handlers(dialect), **missions.command_handlers(dialect)}
+        self.command_handlers = {**commands.handlers(dialect), **missions.command_handlers(dialect),
+                                 **nav_commands.command_handlers(dialect)}
         self._handlers = {}
-        for module in (commands, offboard, params_protocol, missions, ftp, links, mode_setting):
+        for module in (commands, offboard, params_protocol, missions, ftp, links, mode_setting, nav_commands):
             self._handlers.update(module.HANDLERS)
         self._handlers["SETUP_SIGNING"] = self._on_setup_signing
         if self.autopilot == modes.ARDUPILOT:

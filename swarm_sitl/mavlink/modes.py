@@ -13,14 +13,20 @@ FORMATION   AUTO.MISSION (4.4)    AUTO (3)    [the swarm's own job, default of `
 MISSION     AUTO.MISSION (4.4)    AUTO (3)    [the uploaded mission]
 LAND        AUTO.LAND (4.6)       LAND (9)
 RTL         AUTO.RTL (4.5)        RTL (6)
+POSCTL      POSCTL (3.0)          POSHOLD (16) [MANUAL_CONTROL sticks; MAVSDK's Posctl]
+ORBIT       POSCTL.ORBIT (3.1)    CIRCLE (7)   [MAV_CMD_DO_ORBIT; shown only]
 =========== ===================== ==========================
+
+ORBIT needs a centre and radius, so a mode change to it (PX4 3.1, ArduCopter CIRCLE) is
+refused with a reason: MAV_CMD_DO_ORBIT enters it, on the PX4 identity only (ArduCopter
+has no DO_ORBIT handler and answers UNSUPPORTED, as does this identity).
 
 AUTO.MISSION / AUTO decode to FORMATION (what a swarm vehicle shows there by default);
 :func:`auto_mode` turns a request for it into MISSION when the vehicle holds an uploaded
 mission, so a standard client's "start mission" flies the mission, and the formation stays
 reachable through MAV_CMD_USER_1 (and is what ``up`` flies).
 
-Decoding also accepts ArduCopter BRAKE (17) and POSHOLD (16) as HOLD (both hold position).
+Decoding also accepts ArduCopter BRAKE (17) as HOLD (it holds position).
 Modes the vehicle cannot fly (manual, acro, stabilized, ...) decode to ``None``: the
 endpoint refuses them with a reason instead of pretending.
 """
@@ -34,6 +40,8 @@ PX4 = "px4"
 ARDUPILOT = "ardupilot"
 AUTOPILOTS = (PX4, ARDUPILOT)
 
+PX4_MAIN_POSCTL = 3
+PX4_SUB_POSCTL_ORBIT = 1
 PX4_MAIN_AUTO = 4
 PX4_MAIN_OFFBOARD = 6
 PX4_SUB_AUTO_TAKEOFF = 2
@@ -50,6 +58,8 @@ _PX4: dict[FlightMode, tuple[int, int]] = {
     FlightMode.LAND: (PX4_MAIN_AUTO, PX4_SUB_AUTO_LAND),
     FlightMode.RTL: (PX4_MAIN_AUTO, PX4_SUB_AUTO_RTL),
     FlightMode.MISSION: (PX4_MAIN_AUTO, PX4_SUB_AUTO_MISSION),
+    FlightMode.POSCTL: (PX4_MAIN_POSCTL, 0),
+    FlightMode.ORBIT: (PX4_MAIN_POSCTL, PX4_SUB_POSCTL_ORBIT),
 }
 _PX4_DECODE = {v: k for k, v in _PX4.items() if k is not FlightMode.MISSION}
 
@@ -57,6 +67,7 @@ COPTER_AUTO = 3
 COPTER_GUIDED = 4
 COPTER_LOITER = 5
 COPTER_RTL = 6
+COPTER_CIRCLE = 7
 COPTER_LAND = 9
 COPTER_POSHOLD = 16
 COPTER_BRAKE = 17
@@ -69,9 +80,12 @@ _ARDUPILOT: dict[FlightMode, int] = {
     FlightMode.LAND: COPTER_LAND,
     FlightMode.RTL: COPTER_RTL,
     FlightMode.MISSION: COPTER_AUTO,
+    FlightMode.POSCTL: COPTER_POSHOLD,
+    FlightMode.ORBIT: COPTER_CIRCLE,
 }
 _ARDUPILOT_DECODE = {
-    COPTER_LOITER: FlightMode.HOLD, COPTER_POSHOLD: FlightMode.HOLD, COPTER_BRAKE: FlightMode.HOLD,
+    COPTER_LOITER: FlightMode.HOLD, COPTER_POSHOLD: FlightMode.POSCTL, COPTER_BRAKE: FlightMode.HOLD,
+    COPTER_CIRCLE: FlightMode.ORBIT,
     COPTER_GUIDED: FlightMode.OFFBOARD, COPTER_AUTO: FlightMode.FORMATION,
     COPTER_LAND: FlightMode.LAND, COPTER_RTL: FlightMode.RTL,
 }
@@ -141,7 +155,9 @@ def base_mode(autopilot: str, mode: FlightMode, armed: bool) -> int:
     """HEARTBEAT.base_mode: custom mode enabled, stabilize + guided, auto in auto modes."""
     flags = (dialect.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | dialect.MAV_MODE_FLAG_STABILIZE_ENABLED
              | dialect.MAV_MODE_FLAG_GUIDED_ENABLED)
-    if mode is not FlightMode.OFFBOARD:
+    if mode is FlightMode.POSCTL:
+        flags |= dialect.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+    elif mode not in (FlightMode.OFFBOARD, FlightMode.ORBIT):
         flags |= dialect.MAV_MODE_FLAG_AUTO_ENABLED
     if armed:
         flags |= dialect.MAV_MODE_FLAG_SAFETY_ARMED

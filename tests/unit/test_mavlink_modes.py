@@ -7,10 +7,11 @@ from swarm_sitl.common.vehicle_api import FlightMode
 
 PX4_NAMES = {FlightMode.HOLD: "LOITER", FlightMode.TAKEOFF: "TAKEOFF", FlightMode.OFFBOARD: "OFFBOARD",
              FlightMode.FORMATION: "MISSION", FlightMode.LAND: "LAND", FlightMode.RTL: "RTL",
-             FlightMode.MISSION: "MISSION"}
+             FlightMode.MISSION: "MISSION", FlightMode.POSCTL: "POSCTL",
+             FlightMode.ORBIT: "POSCTL"}   # pymavlink names POSCTL.ORBIT (3.1) by its main mode
 COPTER_NAMES = {FlightMode.HOLD: "LOITER", FlightMode.TAKEOFF: "GUIDED", FlightMode.OFFBOARD: "GUIDED",
                 FlightMode.FORMATION: "AUTO", FlightMode.LAND: "LAND", FlightMode.RTL: "RTL",
-                FlightMode.MISSION: "AUTO"}
+                FlightMode.MISSION: "AUTO", FlightMode.POSCTL: "POSHOLD", FlightMode.ORBIT: "CIRCLE"}
 # AUTO.MISSION / AUTO decode to the swarm's default job; modes.auto_mode picks the
 # uploaded mission when there is one (tests/unit/test_mission_protocol.py)
 DECODED = {FlightMode.MISSION: FlightMode.FORMATION}
@@ -41,7 +42,8 @@ def test_px4_hold_value_and_set_mode_command():
 
 def test_modes_we_cannot_fly_decode_to_none():
     assert modes.decode("px4", modes.px4_custom_mode(1)) is None          # MANUAL
-    assert modes.decode("px4", modes.px4_custom_mode(3)) is None          # POSCTL
+    assert modes.decode("px4", modes.px4_custom_mode(2)) is None          # ALTCTL
+    assert modes.decode("px4", modes.px4_custom_mode(3, 2)) is None       # POSCTL.SLOW
     assert modes.decode("ardupilot", 0) is None                           # STABILIZE
     assert modes.decode_set_mode_command("px4", 0, 4, 3) is None          # no CUSTOM_MODE flag
     assert modes.decode_set_mode_command("px4", 1, float("nan"), 0) is None

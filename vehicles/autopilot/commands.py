@@ -99,6 +99,10 @@ class CommandHandler:
         if mode is FlightMode.HOLD:
             ap.modes.hold.enter()
             return Outcome.accepted()
+        if mode is FlightMode.POSCTL:
+            return ap.nav.position_control()
+        if mode is FlightMode.ORBIT:
+            return Outcome.denied("orbit refused: needs a centre and radius (MAV_CMD_DO_ORBIT)")
         # OFFBOARD needs a live setpoint stream first (as PX4 does).
         if not ap.armed:
             return Outcome.denied("offboard refused: disarmed")

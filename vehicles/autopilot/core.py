@@ -15,6 +15,7 @@ from swarm_sitl.fcs.vehicle_io import VehicleIO
 from swarm_sitl.planning.config import PlannerParams
 from vehicles import parameters as vp
 from vehicles.autopilot.commands import CommandHandler
+from vehicles.autopilot.nav_modes import NavCommands
 from vehicles.autopilot.faults import MOTORS, FaultManager
 from vehicles.autopilot.guidance import Guidance
 from vehicles.autopilot.modes import Modes
@@ -114,6 +115,7 @@ class Autopilot:
         self.modes = Modes(self)
         self.safety = Safety(self)
         self.commands = CommandHandler(self)
+        self.nav = NavCommands(self)
 
     # ----------------------------------------------------------------- the commands
     arm = _delegate("commands", CommandHandler.arm)
@@ -126,6 +128,8 @@ class Autopilot:
     set_position_target = _delegate("commands", CommandHandler.set_position_target)
     start_formation = _delegate("commands", CommandHandler.start_formation)
     stop_formation = _delegate("commands", CommandHandler.stop_formation)
+    orbit = _delegate("nav", NavCommands.orbit)
+    manual_control = _delegate("nav", NavCommands.manual_control)
     inject_motor_failure = _delegate("commands", CommandHandler.inject_motor_failure)
     clear_motor_failure = _delegate("commands", CommandHandler.clear_motor_failure)
     # plans (swarm_sitl.common.mission.PlanControl)

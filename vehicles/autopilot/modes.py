@@ -252,7 +252,7 @@ class Rtl(Mode):
 
 
 class Modes:
-    """The six modes of one autopilot, the dispatch by ``ap.mode`` and touchdown detection."""
+    """The modes of one autopilot, the dispatch by ``ap.mode`` and touchdown detection."""
 
     def __init__(self, ap) -> None:
         self.ap = ap
@@ -262,10 +262,13 @@ class Modes:
         self.formation = Formation(ap)
         self.land = Land(ap)
         self.rtl = Rtl(ap)
-        from vehicles.autopilot.mission import Mission     # it builds on Mode, above
+        from vehicles.autopilot.mission import Mission     # they build on Mode, above
+        from vehicles.autopilot.nav_modes import Orbit, Position
         self.mission = Mission(ap)
-        self._run = {m.mode: m.run for m in (self.hold, self.takeoff, self.offboard,
-                                              self.formation, self.land, self.rtl, self.mission)}
+        self.orbit = Orbit(ap)
+        self.position = Position(ap)
+        self._run = {m.mode: m.run for m in (self.hold, self.takeoff, self.offboard, self.formation,
+                                              self.land, self.rtl, self.mission, self.orbit, self.position)}
         self._touchdown_since: float | None = None
 
     def run(self, dt: float) -> None:
