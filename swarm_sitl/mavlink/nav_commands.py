@@ -5,8 +5,9 @@
   NaN: 10 m clockwise), param2 tangential velocity m/s (NaN: ``MPC_XY_CRUISE``), param3
   ORBIT_YAW_BEHAVIOUR (NaN: 0, front to the centre), param4 orbits (ignored: forever, as
   PX4), param5/6 centre lat/lon (NaN, or INT32_MAX in COMMAND_INT: the vehicle's
-  position), param7 altitude (NaN: the current one; reference as NAV_TAKEOFF: AMSL with
-  COMMAND_LONG on PX4, by frame with COMMAND_INT). The vehicle shows PX4's Orbit mode
+  position), param7 altitude AMSL (NaN: the current one), whatever the COMMAND_INT frame:
+  PX4's FlightTaskOrbit reads param7 as AMSL, and MAVSDK's ``do_orbit`` sends its
+  ``absolute_altitude_m`` in a COMMAND_INT whose frame it leaves at GLOBAL_RELATIVE_ALT. The vehicle shows PX4's Orbit mode
   (POSCTL.ORBIT, 3.1). ArduPilot identity: UNSUPPORTED, as ArduCopter answers it (it has
   no DO_ORBIT handler; its CIRCLE mode is the nearest).
 * MANUAL_CONTROL (69): ``target`` must be this vehicle; x, y, r -1000..1000, z 0..1000
@@ -48,7 +49,7 @@ def do_orbit(ctx: EndpointContext, args: commands.CommandArgs, sender: Sender) -
     if not math.isnan(alt):
         if not math.isfinite(alt):
             return Outcome.denied(f"orbit altitude {alt!r} is not finite")
-        up = commands.relative_altitude(ctx, args, alt)
+        up = alt - ctx.origin[2]          # AMSL whatever the frame, as PX4 reads it
     return ctx.vehicle.orbit((east, north, up), radius, velocity, int(yaw))
 
 

@@ -28,10 +28,10 @@ from __future__ import annotations
 
 import math
 
+from swarm_sitl.common.vehicle_api import VehicleSnapshot
 from swarm_sitl.mavlink import conversions as cv
 from swarm_sitl.mavlink import dialect
 from swarm_sitl.mavlink.streams import StreamContext
-from swarm_sitl.common.vehicle_api import VehicleSnapshot
 from swarm_sitl.sim.sensors import rotation_body_to_world
 
 GRAVITY_MPS2 = 9.80665

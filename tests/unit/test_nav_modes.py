@@ -9,9 +9,9 @@ import pytest
 
 from swarm_sitl.common.vehicle_api import CommandResult, FlightMode
 from swarm_sitl.mavlink import modes
+from swarm_sitl.sim.airframe import load_airframe
 from tests.unit.test_autopilot import airborne, fly, make, texts
 from tests.unit.test_mavlink_vehicle import OfflineEndpoint
-from swarm_sitl.sim.airframe import load_airframe
 
 
 @pytest.fixture(scope="module")
