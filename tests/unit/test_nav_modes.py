@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from swarm_sitl.common.frames import enu_to_geodetic
 from swarm_sitl.common.vehicle_api import CommandResult, FlightMode
 from swarm_sitl.mavlink import modes
 from swarm_sitl.sim.airframe import load_airframe
@@ -141,3 +142,19 @@ def test_mavlink_do_orbit_and_manual_control_per_identity(airframe, autopilot):
     (hb,) = ep.take("HEARTBEAT")
     assert hb.custom_mode == modes.encode(autopilot, FlightMode.POSCTL)
     assert hb.base_mode & d.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+
+
+def test_do_reposition_leaves_the_formation_holds_there_and_rejoins(airframe):
+    """PX4 semantics: go to lat/lon (NaN altitude = keep) and hold; k_i = 0 meanwhile."""
+    ap = airborne(make(airframe), 5.0)
+    assert ap.start_formation(rendezvous_m=(0.0, 0.0), radius_m=2.0).ok and ap.in_formation
+    ep = OfflineEndpoint(ap, ap.params, sysid=1)
+    d = ep.dialect
+    lat, lon, _ = enu_to_geodetic((6.0, -4.0, 0.0), *ep.origin)
+    assert command(ep, d.MAV_CMD_DO_REPOSITION, -1, 0, 0, math.nan, lat, lon, math.nan) == d.MAV_RESULT_ACCEPTED
+    assert ap.mode is FlightMode.HOLD and ap.neighbour_state_fields()["active"] is False
+    altitude = ap.guidance.position[2]
+    assert fly(ap, 20.0, until=lambda a: a.guidance.target is None)
+    fly(ap, 2.0)
+    assert ap.position == pytest.approx((6.0, -4.0, altitude), abs=0.3)
+    assert ap.start_formation().ok and ap.neighbour_state_fields()["active"] is True
