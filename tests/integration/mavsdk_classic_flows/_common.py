@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import os
 import signal
 import sys
 
@@ -75,13 +76,16 @@ def main(flow) -> None:
     async def bounded():
         await asyncio.wait_for(flow(), FLOW_DEADLINE_S)
     signal.alarm(int(FLOW_DEADLINE_S) + 15)      # a hung gRPC cancel still ends the process
+    code = 0
     try:
         asyncio.run(bounded())
-    except (TimeoutError, FlowFailed) as exc:
+    except (FlowFailed, asyncio.TimeoutError) as exc:
         say("failed", reason=str(exc) or type(exc).__name__)
-        sys.exit(1)
+        code = 1
     except Exception as exc:                     # an ActionError etc.: the call was refused
         say("failed", reason=f"{type(exc).__name__}: {exc}")
-        sys.exit(1)
-    say("done")
-    sys.exit(0)
+        code = 1
+    else:
+        say("done")
+    sys.stdout.flush()
+    os._exit(code)          # not sys.exit: after a refused call, mavsdk_server's threads can hang the exit
