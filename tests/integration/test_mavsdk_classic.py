@@ -114,7 +114,7 @@ def test_takeoff_and_land(swarm, sysid):
 @pytest.mark.parametrize("sysid", sorted(VEHICLES))
 def test_highres_imu(swarm, sysid):
     imu = step(run_flow(swarm, "highres_imu", sysid), "imu")
-    assert imu["samples"] >= 20
+    assert imu["samples"] >= 50
 
 
 @pytest.mark.parametrize("sysid", sorted(VEHICLES))
