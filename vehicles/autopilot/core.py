@@ -17,6 +17,7 @@ from swarm_sitl.planning.config import PlannerParams
 from vehicles import parameters as vp
 from vehicles.autopilot.commands import CommandHandler
 from vehicles.autopilot.failsafes import Failsafes
+from vehicles.autopilot.nav_modes import NavCommands
 from vehicles.autopilot.faults import MOTORS, FaultManager
 from vehicles.autopilot.guidance import Guidance
 from vehicles.autopilot.modes import Modes
@@ -127,6 +128,7 @@ class Autopilot:
         if self.navigation is not None:      # an injected GPS failure reaches the estimator
             self.navigation.gnss_fault = self.failsafes.faults.gnss
         self.commands = CommandHandler(self)
+        self.nav = NavCommands(self)
 
     # ----------------------------------------------------------------- the commands
     arm = _delegate("commands", CommandHandler.arm)
@@ -139,6 +141,8 @@ class Autopilot:
     set_position_target = _delegate("commands", CommandHandler.set_position_target)
     start_formation = _delegate("commands", CommandHandler.start_formation)
     stop_formation = _delegate("commands", CommandHandler.stop_formation)
+    orbit = _delegate("nav", NavCommands.orbit)
+    manual_control = _delegate("nav", NavCommands.manual_control)
     inject_motor_failure = _delegate("commands", CommandHandler.inject_motor_failure)
     clear_motor_failure = _delegate("commands", CommandHandler.clear_motor_failure)
     # plans (swarm_sitl.common.mission.PlanControl)
@@ -258,6 +262,7 @@ class Autopilot:
                    "isolated_motors": self.isolated_motors,
                    "detection_latency_s": tuple(latencies.get(m) for m in self.isolated_motors),
                    "fdi_cpu_s": round(self.fdi.cpu_s, 4), "terminated": self.terminated,
+                   "imu": self.fdi.last_sample,
                    "descending_on_failure": self.descending_on_failure,
                    "formation_cost": None if p is None else p.last_cost,
                    "planner_steps": 0 if p is None else p.steps, **reported, **self._truth_extra(), **self.status},

@@ -75,6 +75,7 @@ class OnboardFdi:
         self._pending = 0.0
         self.cpu_s = 0.0
         self.substeps = 0
+        self.last_sample = None     # the latest ImuSample (MAVLink HIGHRES_IMU / SCALED_IMU)
 
     @property
     def failed_motors(self) -> tuple[int, ...]:
@@ -93,11 +94,12 @@ class OnboardFdi:
             v.step(reference, h, armed)
             k += 1
             now = self.time_s = t + k * h
+            sample = self.last_sample = imu.sample(now, v.state)
             if (self.substeps + k) % CPU_SAMPLE_EVERY:
-                declared = detector.update_all(now, imu.sample(now, v.state), commanded_speeds(v))
+                declared = detector.update_all(now, sample, commanded_speeds(v))
             else:
                 c0 = time.process_time()
-                declared = detector.update_all(now, imu.sample(now, v.state), commanded_speeds(v))
+                declared = detector.update_all(now, sample, commanded_speeds(v))
                 self.cpu_s += CPU_SAMPLE_EVERY * (time.process_time() - c0)
             if declared:
                 if self.isolate:
