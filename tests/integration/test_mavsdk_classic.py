@@ -140,6 +140,12 @@ def test_do_orbit(swarm, sysid):
 
 
 @pytest.mark.parametrize("sysid", sorted(VEHICLES))
+def test_failure_injection(swarm, sysid):
+    steps = run_flow(swarm, "failure_injection", sysid)
+    assert step(steps, "injected") and step(steps, "failsafe LAND") and steps[-1]["step"] == "done"
+
+
+@pytest.mark.parametrize("sysid", sorted(VEHICLES))
 def test_manual_control(swarm, sysid):
     steps = run_flow(swarm, "manual_control", sysid)
     assert step(steps, "failsafe RTL") and steps[-1]["step"] == "done"
