@@ -28,8 +28,9 @@ from .problem import LocalProblem
 #: hard safety constraint (LocalProblem.obstacle_margins). The planner keeps the
 #: *reference* c away, but the real vehicle trails its reference: in an integration run
 #: a vehicle flew to 0.978-0.984 m of a SIGKILLed vehicle's last position with c = 1 m.
-#: Static obstacles get no margin (the thesis's nominal results stay as they were), and
-#: active neighbours already get PlannerParams.step_bound * sqrt(2).
+#: Static obstacles get no such margin (the thesis's nominal results stay as they were),
+#: only k * sigma_i with location errors (below), and active neighbours already get
+#: PlannerParams.step_bound * sqrt(2).
 LOST_VEHICLE_MARGIN_M = 0.05
 
 
@@ -61,8 +62,9 @@ def local_problem(i: int, positions, active, formation: FormationGeometry, obsta
     horizontal axis (own entry = sigma_i); ``speed_mps``: a neighbour's possible speed
     v_max (default step_bound * sqrt(2) / period_s); ``sigma_k``: k. Under the hard
     safety constraint each neighbour's keep-out becomes c + step_bound * sqrt(2) +
-    v_max * age_j + k (sigma_i + sigma_j) (LocalProblem.neighbour_margins) and each lost
-    vehicle's c + LOST_VEHICLE_MARGIN_M + min(that, LOST_MARGIN_CAP_M)."""
+    v_max * age_j + k (sigma_i + sigma_j) (LocalProblem.neighbour_margins), each lost
+    vehicle's c + LOST_VEHICLE_MARGIN_M + min(that, LOST_MARGIN_CAP_M), and each static
+    obstacle's c + k sigma_i (its position is known exactly, vehicle i's own is not)."""
     pos = np.asarray(positions, dtype=float)
     act = np.asarray(active, dtype=bool)
     n = formation.n
@@ -82,6 +84,8 @@ def local_problem(i: int, positions, active, formation: FormationGeometry, obsta
         speed = possible_speed(params.step_bound, params.period_s) if speed_mps is None else speed_mps
         extra = information_margins(i, n, ages, sigmas, speed_mps=float(speed), sigma_k=sigma_k)
         obstacle_margins[obs.shape[0]:] += np.minimum(extra[lost], LOST_MARGIN_CAP_M)
+        if sigmas is not None:       # a static obstacle is where the map says; we are not
+            obstacle_margins[:obs.shape[0]] += sigma_k * float(np.asarray(sigmas, dtype=float)[i])
     if formation.assignment == "anonymous":
         if assignment is None:
             assignment = formation.assign(pos, act)

@@ -87,6 +87,18 @@ def test_lost_vehicle_margin_is_capped():
         LOST_VEHICLE_MARGIN_M + 0.5 * possible_speed(P.step_bound, P.period_s))
 
 
+def test_a_static_obstacle_is_kept_k_own_sigmas_further_away():
+    """The obstacle is where the map says; the vehicle's own estimate is off by sigma_i,
+    so its keep-out grows by k sigma_i (and only with sigmas: ages alone change nothing)."""
+    geo, pos = _hexagon()
+    act = np.ones(6, bool)
+    sigmas = np.array([0.0, 0.0, 0.4, 0.9, 0.0, 0.0])
+    prob = local_problem(2, pos, act, geo, [(0.0, 0.0), (30.0, 30.0)], P, sigmas=sigmas)
+    assert prob.obstacle_margins.tolist() == pytest.approx([SIGMA_K * 0.4] * 2)
+    aged = local_problem(2, pos, act, geo, [(0.0, 0.0)], P, ages=np.full(6, 3.0))
+    assert aged.obstacle_margins.tolist() == [0.0]
+
+
 def test_soft_terms_do_not_see_the_margin():
     geo = geometry((0.0, 20.0), radius=1.0, n=2)
     pos = np.array([[0.0, 0.0], [1.6, 0.0]])
