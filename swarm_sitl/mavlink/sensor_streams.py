@@ -18,11 +18,14 @@ Values come from the simulated vehicle, never constants standing in for them:
 * GPS_RAW_INT: the position GLOBAL_POSITION_INT reports, 3D fix, ground speed and course
   over ground from the velocity;
 * ALTITUDE, VFR_HUD: the vehicle's altitude, speeds, heading and mean motor output;
-* ESTIMATOR_STATUS: the estimate is the truth today (``VehicleIO.estimate``), so every
-  solution flag is set once the vehicle has a position, with the GPS accuracies.
+* ESTIMATOR_STATUS: every solution flag once the vehicle has a position; the horizontal
+  accuracy is the GNSS + IMU filter's 1-sigma with ``[sensors]`` location errors
+  (``extra["position_sigma_m"]``), else the GPS accuracy (the estimate is the truth).
 
-EXTENDED_SYS_STATE is a default stream (:mod:`.streams`). BATTERY_STATUS is added through
-:data:`EXTRA_STREAMS` by the battery model's module (a hook: it appends its builder there).
+* BATTERY_STATUS, SCALED_PRESSURE: the battery model's and the barometer's readings
+  (built in :mod:`.health`, as injected failures leave them).
+
+EXTENDED_SYS_STATE is a default stream (:mod:`.streams`).
 """
 from __future__ import annotations
 
@@ -30,7 +33,7 @@ import math
 
 from swarm_sitl.common.vehicle_api import VehicleSnapshot
 from swarm_sitl.mavlink import conversions as cv
-from swarm_sitl.mavlink import dialect
+from swarm_sitl.mavlink import dialect, health
 from swarm_sitl.mavlink.streams import StreamContext
 from swarm_sitl.sim.sensors import rotation_body_to_world
 
@@ -175,11 +178,13 @@ ESTIMATOR_OK = (dialect.ESTIMATOR_ATTITUDE | dialect.ESTIMATOR_VELOCITY_HORIZ | 
 
 
 def estimator_status(ctx: StreamContext, snap: VehicleSnapshot) -> list:
-    """ESTIMATOR_STATUS: every solution flag while the position is known (the estimate is
-    the truth), innovation test ratios 0, the GPS accuracies."""
+    """ESTIMATOR_STATUS: every solution flag while the position is known, innovation test
+    ratios 0, the filter's horizontal 1-sigma (or the GPS accuracy) and the vertical one."""
     flags = ESTIMATOR_OK if cv.finite3(snap.position_m) else dialect.ESTIMATOR_ATTITUDE
+    sigma = snap.extra.get("position_sigma_m")
+    horizontal = cv.finite_or(sigma, GPS_H_ACC_M) if sigma is not None else GPS_H_ACC_M
     return [ctx.dialect.MAVLink_estimator_status_message(
-        ctx.time_usec(snap), flags, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, GPS_H_ACC_M, GPS_V_ACC_M)]
+        ctx.time_usec(snap), flags, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, horizontal, GPS_V_ACC_M)]
 
 
 #: (message name, builder, default Hz): sent only when asked for (default rate 0 = off).
@@ -191,12 +196,11 @@ ON_REQUEST_STREAMS = [
     ("VFR_HUD", vfr_hud, 0.0),
     ("GPS_RAW_INT", gps_raw_int, 0.0),
     ("ESTIMATOR_STATUS", estimator_status, 0.0),
+    ("BATTERY_STATUS", health.battery_status, 0.0),
+    ("SCALED_PRESSURE", health.scaled_pressure, 0.0),
 ]
-
-#: The hook for streams built elsewhere (BATTERY_STATUS): entries as in ON_REQUEST_STREAMS.
-EXTRA_STREAMS: list = []
 
 
 def table() -> list:
     """Every on-request stream, (name, builder, default Hz)."""
-    return ON_REQUEST_STREAMS + EXTRA_STREAMS
+    return list(ON_REQUEST_STREAMS)

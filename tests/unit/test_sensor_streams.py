@@ -122,3 +122,20 @@ def test_every_sensor_stream_is_listed_and_survives_absurd_values(hovering):
         msgid = getattr(ep.dialect, f"MAVLINK_MSG_ID_{name}")
         for m in builders[msgid](ep.stream_context, snap):
             m.pack(ep.dialect.MAVLink(None, 1, 1))
+
+
+def test_battery_status_and_scaled_pressure_stream_at_the_requested_rate(hovering):
+    """The battery model's and the barometer's messages also stream through
+    SET_MESSAGE_INTERVAL, not only once through REQUEST_MESSAGE."""
+    ep = endpoint(hovering)
+    d = ep.dialect
+    for name in ("BATTERY_STATUS", "SCALED_PRESSURE"):
+        msg_id = getattr(d, f"MAVLINK_MSG_ID_{name}")
+        assert command(ep, d.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / 4) == d.MAV_RESULT_ACCEPTED
+    t, counts = 0.0, {"BATTERY_STATUS": 0, "SCALED_PRESSURE": 0}
+    while t < 2.0:
+        ep._stream_once(t)
+        for name in counts:
+            counts[name] += len(ep.take(name))
+        t += 0.01
+    assert all(7 <= c <= 9 for c in counts.values()), counts        # 4 Hz for 2 s
