@@ -12,7 +12,8 @@ router's 7447, mavsdk_server's gRPC 50051) collide with nothing on the host. Eve
 is stopped by process group with a deadline (the ``procs`` finalizer), then the
 namespace's leftovers are killed and the namespace deleted.
 
-Not here: failure_injection.py (GPS failure injection is another change's work).
+Examples: takeoff_and_land, mission, geofence, do_orbit, highres_imu, manual_control and
+failure_injection, each for vehicles 1 and 3 and both autopilot identities.
 """
 from __future__ import annotations
 
