@@ -13,7 +13,8 @@ is stopped by process group with a deadline (the ``procs`` finalizer), then the
 namespace's leftovers are killed and the namespace deleted.
 
 Examples: takeoff_and_land, mission, geofence, do_orbit, highres_imu, manual_control and
-failure_injection, each for vehicles 1 and 3 and both autopilot identities.
+failure_injection, each with the PX4 identity on vehicle 1 (``udpin://0.0.0.0:14540``) and
+the ArduPilot identity on vehicle 3 (``udpin://0.0.0.0:14542``).
 """
 from __future__ import annotations
 
@@ -36,6 +37,9 @@ CREATE = ("python3 -m venv .venv-mavsdk-classic && "
 SPEEDUP = 2.0
 FLOW_TIMEOUT_S = 280.0      # the flows end themselves after 240 s (SIGALRM at 255 s)
 VEHICLES = {1: "udpin://0.0.0.0:14540", 3: "udpin://0.0.0.0:14542"}
+#: Which vehicle each identity's run talks to: every example runs with both connection
+#: strings and both identities, crossed (a full 2 x 2 matrix took 8 of CI's minutes).
+IDENTITY_VEHICLE = {"px4": 1, "ardupilot": 3}
 
 
 def classic_python() -> Path:
@@ -81,6 +85,12 @@ def swarm(request, tmp_path_factory):
         ns.destroy()
 
 
+@pytest.fixture
+def sysid(swarm) -> int:
+    """The vehicle this identity's flows fly (IDENTITY_VEHICLE)."""
+    return IDENTITY_VEHICLE[swarm[0]]
+
+
 def run_flow(swarm, flow: str, sysid: int, expect_ok: bool = True) -> list[dict]:
     """Run one flow (the classic venv's python, in the namespace) against vehicle ``sysid``;
     its JSON steps. Fails with the flow's output when it does not exit 0 (or, with
@@ -106,31 +116,26 @@ def step(steps: list[dict], name: str) -> dict:
     return next(s for s in steps if s["step"] == name)
 
 
-@pytest.mark.parametrize("sysid", sorted(VEHICLES))
 def test_takeoff_and_land(swarm, sysid):
     steps = run_flow(swarm, "takeoff_and_land", sysid)
     assert [s["step"] for s in steps][-2:] == ["landed", "done"]
 
 
-@pytest.mark.parametrize("sysid", sorted(VEHICLES))
 def test_highres_imu(swarm, sysid):
     imu = step(run_flow(swarm, "highres_imu", sysid), "imu")
     assert imu["samples"] >= 50
 
 
-@pytest.mark.parametrize("sysid", sorted(VEHICLES))
 def test_geofence(swarm, sysid):
     steps = run_flow(swarm, "geofence", sysid)
     assert step(steps, "geofence cleared")
 
 
-@pytest.mark.parametrize("sysid", sorted(VEHICLES))
 def test_mission(swarm, sysid):
     finished = step(run_flow(swarm, "mission", sysid), "mission finished")
     assert finished["current"] == finished["total"] == 3
 
 
-@pytest.mark.parametrize("sysid", sorted(VEHICLES))
 def test_do_orbit(swarm, sysid):
     if swarm[0] == "ardupilot":            # as ArduCopter: no DO_ORBIT handler
         failed = step(run_flow(swarm, "do_orbit", sysid, expect_ok=False), "failed")
@@ -140,13 +145,11 @@ def test_do_orbit(swarm, sysid):
     assert abs(on["radius_m"] - 10) < 1.0
 
 
-@pytest.mark.parametrize("sysid", sorted(VEHICLES))
 def test_failure_injection(swarm, sysid):
     steps = run_flow(swarm, "failure_injection", sysid)
     assert step(steps, "injected") and step(steps, "failsafe LAND") and steps[-1]["step"] == "done"
 
 
-@pytest.mark.parametrize("sysid", sorted(VEHICLES))
 def test_manual_control(swarm, sysid):
     steps = run_flow(swarm, "manual_control", sysid)
     assert step(steps, "failsafe RTL") and steps[-1]["step"] == "done"
