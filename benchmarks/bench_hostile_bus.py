@@ -47,7 +47,14 @@ def rss_kb(pid: int) -> int:
     raise RuntimeError(f"no VmRSS for {pid}")
 
 
-def run(samples: int, rate: float, speedup: float, settle_s: float) -> dict:
+def mavlink_flood_argv(up: dict, samples: int, rate: float) -> list[str]:
+    """The MAVLink fuzz of bench_hostile_mavlink.py at every vehicle's local MAVLink port."""
+    ports = ",".join(v["mavlink"].rsplit(":", 1)[1] for v in up["vehicles"])
+    return [sys.executable, str(ROOT / "benchmarks" / "bench_hostile_mavlink.py"), "--throw", ports,
+            "--datagrams", str(samples), "--rate", repr(rate)]
+
+
+def run(samples: int, rate: float, speedup: float, settle_s: float, mavlink: bool = False) -> dict:
     import subprocess
     from swarm_sitl.bus import SwarmObserver
     from swarm_sitl.common.clock import ScaledClock
@@ -55,7 +62,11 @@ def run(samples: int, rate: float, speedup: float, settle_s: float) -> dict:
     from swarm_sitl.scenario import load_scenario
     gcs_port = free_udp_port()
     gcs = GcsListener(gcs_port)
-    launcher = Launcher("six-agents", speedup, gcs_port, "--seed", "1", "--start-delay", "6",
+    extra = ()
+    if mavlink:        # a signed swarm: unsigned frames may not command it (the default policy)
+        os.environ.setdefault("BENCH_HOSTILE_SIGNING", "bench-hostile-mavlink-passphrase")
+        extra = ("--signing-passphrase-env", "BENCH_HOSTILE_SIGNING")
+    launcher = Launcher("six-agents", speedup, gcs_port, "--seed", "1", "--start-delay", "6", *extra,
                         bus_auth="none")   # the open bus: the worst case (anyone may publish on any key)
     flood = None
     try:
@@ -79,7 +90,9 @@ def run(samples: int, rate: float, speedup: float, settle_s: float) -> dict:
             rss_before = {s: rss_kb(p) for s, p in pids.items()}
             watch.clock.first_s.clear()                       # the window starts here
             gcs.recording = True
-            flood = subprocess.Popen(flood_argv(up, launcher.swarm, speedup, samples, rate),
+            argv = (mavlink_flood_argv(up, samples, rate) if mavlink
+                    else flood_argv(up, launcher.swarm, speedup, samples, rate))
+            flood = subprocess.Popen(argv,
                                      stdout=subprocess.PIPE, text=True, cwd=ROOT, start_new_session=True)
             assert json.loads(flood.stdout.readline())["event"] == "ready"
             wall0 = time.monotonic()
@@ -143,8 +156,10 @@ def main() -> None:
     p.add_argument("--rate", type=float, default=4000.0, help="samples per wall second")
     p.add_argument("--speedup", type=float, default=1.0)
     p.add_argument("--settle", type=float, default=5.0, help="wall s in formation before the flood")
+    p.add_argument("--mavlink", action="store_true",
+                   help="throw --samples MAVLink fuzz datagrams at the vehicles (a signed swarm) instead")
     args = p.parse_args()
-    print(json.dumps(run(args.samples, args.rate, args.speedup, args.settle)), flush=True)
+    print(json.dumps(run(args.samples, args.rate, args.speedup, args.settle, args.mavlink)), flush=True)
 
 
 if __name__ == "__main__":

@@ -3,6 +3,12 @@
 amplification factor of every request an unauthenticated source can send.
 
     python benchmarks/bench_hostile_mavlink.py [--datagrams 100000] [--rate 5000] [--only fuzz|amplification]
+    python benchmarks/bench_hostile_mavlink.py --throw PORT[,PORT...] [--datagrams N] [--rate R]
+
+``--throw``: only the datagrams of the fuzz, round-robin at the vehicles listening on
+those local UDP ports (no vehicle of its own, no watching); prints ``{"event": "ready"}``,
+then ``{"sent": {"mavlink": N}, "wall_s": S}``. ``bench_hostile_bus.py --mavlink`` runs
+it at a flying six-agent swarm.
 
 fuzz: one ``swarm-vehicle`` hovering at 2.5 m (no router: it flies alone); an attacker
 socket throws ``--datagrams`` datagrams at ``--rate`` per second: random bytes, valid
@@ -94,6 +100,42 @@ def random_frames(attacker: Attacker, rng: random.Random):
     ]
     while True:
         yield rng.choice(makers)()
+
+
+def hostile_datagram(attacker: Attacker, frames, rng: random.Random) -> bytes:
+    """One fuzz datagram: 30 % random bytes, 30 % a hostile frame with bytes mutated, the
+    rest a valid frame with hostile values."""
+    r = rng.random()
+    if r < 0.3:
+        return rng.randbytes(rng.randint(1, 400))
+    try:
+        data = bytearray(next(frames).pack(attacker.mav))
+    except Exception:                     # a value pymavlink itself cannot pack
+        data = bytearray(rng.randbytes(50))
+    if r < 0.6:
+        for _ in range(rng.randint(1, 4)):
+            data[rng.randrange(len(data))] = rng.randrange(256)
+    return bytes(data)
+
+
+def throw(args) -> dict:
+    """The fuzz's datagrams at several vehicles, paced at ``args.rate`` (module doc)."""
+    attackers = [Attacker(int(p)) for p in args.throw.split(",")]
+    rng = random.Random(args.seed)
+    frames = random_frames(attackers[0], rng)
+    print(json.dumps({"event": "ready"}), flush=True)
+    started = time.monotonic()
+    for n in range(args.datagrams):
+        attacker = attackers[n % len(attackers)]
+        attacker.send(hostile_datagram(attacker, frames, rng))
+        if n % 50 == 0:
+            ahead = (n + 1) / args.rate - (time.monotonic() - started)
+            if ahead > 0:
+                time.sleep(ahead)
+    wall = time.monotonic() - started
+    for attacker in attackers:
+        attacker.close()
+    return {"sent": {"mavlink": args.datagrams}, "wall_s": round(wall, 2)}
 
 
 def fuzz(args) -> dict:
@@ -227,7 +269,11 @@ def main() -> int:
     p.add_argument("--rate", type=float, default=5000.0, help="datagrams per second")
     p.add_argument("--repeat", type=int, default=500, help="copies of each request in the flood")
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--throw", metavar="PORTS", help="only throw datagrams at these local UDP ports")
     args = p.parse_args()
+    if args.throw:
+        print(json.dumps(throw(args)), flush=True)
+        return 0
     for part in args.only or ("fuzz", "amplification"):
         print(json.dumps((fuzz if part == "fuzz" else amplification)(args)), flush=True)
     return 0
