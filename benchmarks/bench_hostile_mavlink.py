@@ -43,7 +43,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from pymavlink import mavutil  # noqa: E402
 
-from tests.integration.conftest import ProcessGroup, free_port_block  # noqa: E402
+from tests.integration.conftest import ProcessGroup, free_port_block, vehicle_port  # noqa: E402
 from tests.integration.test_hostile_mavlink import Attacker, hostile_messages  # noqa: E402
 from tests.integration.test_vehicle_process import Client, armed, vehicle_argv  # noqa: E402
 
@@ -102,12 +102,12 @@ def random_frames(attacker: Attacker, rng: random.Random):
         yield rng.choice(makers)()
 
 
-def hostile_datagram(attacker: Attacker, frames, rng: random.Random) -> bytes:
-    """One fuzz datagram: 30 % random bytes, 30 % a hostile frame with bytes mutated, the
-    rest a valid frame with hostile values."""
+def hostile_datagram(attacker: Attacker, frames, rng: random.Random) -> tuple[bytes, str]:
+    """One fuzz datagram and its kind: 30 % "random" bytes, 30 % a hostile frame with bytes
+    "mutated", the rest a "valid" frame with hostile values."""
     r = rng.random()
     if r < 0.3:
-        return rng.randbytes(rng.randint(1, 400))
+        return rng.randbytes(rng.randint(1, 400)), "random"
     try:
         data = bytearray(next(frames).pack(attacker.mav))
     except Exception:                     # a value pymavlink itself cannot pack
@@ -115,7 +115,8 @@ def hostile_datagram(attacker: Attacker, frames, rng: random.Random) -> bytes:
     if r < 0.6:
         for _ in range(rng.randint(1, 4)):
             data[rng.randrange(len(data))] = rng.randrange(256)
-    return bytes(data)
+        return bytes(data), "mutated"
+    return bytes(data), "valid"
 
 
 def throw(args) -> dict:
@@ -127,7 +128,7 @@ def throw(args) -> dict:
     started = time.monotonic()
     for n in range(args.datagrams):
         attacker = attackers[n % len(attackers)]
-        attacker.send(hostile_datagram(attacker, frames, rng))
+        attacker.send(hostile_datagram(attacker, frames, rng)[0])
         if n % 50 == 0:
             ahead = (n + 1) / args.rate - (time.monotonic() - started)
             if ahead > 0:
@@ -151,20 +152,7 @@ def fuzz(args) -> dict:
         last_hb, worst_gap, worst_dist = time.monotonic(), 0.0, 0.0
         started = time.monotonic()
         for n in range(args.datagrams):
-            r = rng.random()
-            if r < 0.3:
-                data, kind = rng.randbytes(rng.randint(1, 400)), "random"
-            else:
-                try:
-                    data = bytearray(next(frames).pack(attacker.mav))
-                except (OverflowError, Exception):   # a value pymavlink itself cannot pack
-                    data = bytearray(rng.randbytes(50))
-                kind = "valid"
-                if r < 0.6:
-                    for _ in range(rng.randint(1, 4)):
-                        data[rng.randrange(len(data))] = rng.randrange(256)
-                    kind = "mutated"
-                data = bytes(data)
+            data, kind = hostile_datagram(attacker, frames, rng)
             attacker.send(data)
             kinds[kind] += 1
             if n % 50 == 0:                       # watch the GCS socket, pace the rate

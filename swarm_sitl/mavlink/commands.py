@@ -158,15 +158,27 @@ def rtl(ctx: EndpointContext, args: CommandArgs, sender: Sender) -> Outcome:
     return ctx.vehicle.rtl()
 
 
+def global_target(ctx: EndpointContext, args: CommandArgs, what: str):
+    """The (east, north) swarm-frame metres of a command's lat/lon (params 5-6), None when
+    it gives none, or a refusal naming ``what`` when they are not a position."""
+    ll = lat_lon(args)
+    if ll is None:
+        return None
+    lat, lon = ll
+    if not is_lat_lon(lat, lon):
+        return Outcome.denied(f"{what} lat {lat!r}, lon {lon!r}: not a position")
+    east, north, _ = cv.from_global(lat, lon, ctx.origin[2], ctx.origin)
+    return east, north
+
+
 def reposition(ctx: EndpointContext, args: CommandArgs, sender: Sender) -> Outcome:
     snap = ctx.vehicle.snapshot()
     east, north, up = (float(c) for c in snap.position_m)
-    ll = lat_lon(args)
-    if ll is not None:
-        lat, lon = ll
-        if not is_lat_lon(lat, lon):
-            return Outcome.denied(f"reposition to lat {lat!r}, lon {lon!r}: not a position")
-        east, north, _ = cv.from_global(lat, lon, ctx.origin[2], ctx.origin)
+    target = global_target(ctx, args, "reposition to")
+    if isinstance(target, Outcome):
+        return target
+    if target is not None:
+        east, north = target
     alt = args.p(7)
     if not math.isnan(alt):
         if not math.isfinite(alt):

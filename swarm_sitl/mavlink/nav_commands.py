@@ -19,10 +19,8 @@ from __future__ import annotations
 
 import math
 
-from swarm_sitl.common.frames import is_lat_lon
 from swarm_sitl.common.vehicle_api import Outcome, Severity
 from swarm_sitl.mavlink import commands, modes
-from swarm_sitl.mavlink import conversions as cv
 from swarm_sitl.mavlink.context import EndpointContext, Sender
 
 DEFAULT_ORBIT_RADIUS_M = 10.0
@@ -39,12 +37,11 @@ def do_orbit(ctx: EndpointContext, args: commands.CommandArgs, sender: Sender) -
     if not math.isfinite(yaw) or yaw != int(yaw):
         return Outcome.denied(f"orbit yaw behaviour {yaw!r} is not 0..4")
     east = north = up = math.nan
-    ll = commands.lat_lon(args)
-    if ll is not None:
-        lat, lon = ll
-        if not is_lat_lon(lat, lon):
-            return Outcome.denied(f"orbit centre lat {lat!r}, lon {lon!r}: not a position")
-        east, north, _ = cv.from_global(lat, lon, ctx.origin[2], ctx.origin)
+    target = commands.global_target(ctx, args, "orbit centre")
+    if isinstance(target, Outcome):
+        return target
+    if target is not None:
+        east, north = target
     alt = args.p(7)
     if not math.isnan(alt):
         if not math.isfinite(alt):
