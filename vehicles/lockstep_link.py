@@ -114,10 +114,20 @@ async def wait_until(predicate, wall_s: float) -> bool:
 
 
 def missing_states(bus, members: list[int], own: int, k: int, window: float) -> list[int]:
-    """Members (not ourselves, not lost) whose state of window ``k`` has not been heard."""
+    """Members (not ourselves, not lost) whose state of window ``k`` has not reached us.
+
+    With a link model a state counts once it reached our radio, whatever the model then
+    decided (lost, delayed, out of range: ``LinkLayer.offered_at``); waiting for a sample
+    the model dropped would stall every window for ``STATE_WAIT_S``."""
     heard, lost = bus.heard(), bus.lost()
+    link = getattr(bus, "link", None)
+    offered = link.offered_at if link is not None and not link.bypass else {}
+
+    def newest(m: int) -> float:
+        return max(heard[m].state.time_s if m in heard else -1.0, offered.get(m, -1.0))
+
     return [m for m in members if m != own and m not in lost
-            and (m not in heard or window_of(heard[m].state.time_s, window) < k)]
+            and (newest(m) < 0.0 or window_of(newest(m), window) < k)]
 
 
 async def run_lockstep(link: LockstepLink, physics, bus, autopilot, clock: LockstepClock,

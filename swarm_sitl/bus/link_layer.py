@@ -56,6 +56,7 @@ class LinkLayer:
         self._queues: dict[int, list[tuple[float, int, Any]]] = {}
         self._seq = 0
         self._reported: dict[int, tuple[float, float, float]] = {}
+        self.offered_at: dict[int, float] = {}  # sender -> newest state time_s offered (swarm s)
         self.version = 0                      # of the live control state applied (0: scenario's)
         self.stats: dict[str, int] = {"offered": 0, "delivered": 0, "queued": 0,
                                       **{r: 0 for r in REASONS}}
@@ -78,8 +79,9 @@ class LinkLayer:
         sender, t_s = item.sysid, item.time_s
         self.stats["offered"] += 1
         position = getattr(item, "position_m", None)
-        if position is not None:
+        if position is not None:                  # a state (fault reports carry no position)
             self._reported[sender] = position
+            self.offered_at[sender] = max(t_s, self.offered_at.get(sender, t_s))
         params: LinkParams | None = self.model.params_for(sender, self.me, t_s)
         if params is None:
             return self._drop("partition")
