@@ -39,6 +39,7 @@ import numpy as np
 from swarm_sitl.offline import information
 from swarm_sitl.planning import formation as formation_mod
 from swarm_sitl.planning import PlannerParams, local_problem, make_planner
+from swarm_sitl.planning.ranks import Ranks
 from swarm_sitl.scenario import LOSS_KINDS
 
 
@@ -88,10 +89,12 @@ def min_separation(positions: np.ndarray, obstacles: np.ndarray) -> float:
 
 
 def convergence_time(times, positions, active, geometry, tol: float = 0.1) -> float | None:
-    """First sample time from which the formation is converged to the end (held-to-end)."""
+    """First sample time from which the formation is converged to the end (held-to-end);
+    a fixed circle in the rank order or, re-ranked after a reconfiguration
+    (planning.ranks), in the vehicles' cyclic order around Pd."""
     at = None
     for k in range(len(times) - 1, -1, -1):
-        if not formation_mod.converged(positions[k], geometry, active[k], tol):
+        if not formation_mod.converged(positions[k], geometry, active[k], tol, reranked=True):
             break
         at = float(times[k])
     return at
@@ -133,6 +136,8 @@ def run_fleet(scenario, *, seed: int, duration_s: float | None = None, tracker=N
     run = FleetRun(times, positions, references, costs, active)
     info = (information.Information.for_scenario(scenario, seed)
             if information.needed(scenario) else None)
+    shared_ranks = Ranks()                   # one truth: every vehicle decides alike
+    own_ranks = [Ranks() for _ in range(n)]  # own views: each vehicle decides for itself
     for k in range(T):
         for at_s, idx in losses:
             if at_s <= times[k] + 1e-9:
@@ -145,14 +150,18 @@ def run_fleet(scenario, *, seed: int, duration_s: float | None = None, tracker=N
         assignment = (geometry.assign(pos, act) if geometry.assignment == "anonymous"
                       and info is None else None)
         new_ref = ref.copy()
+        slots = shared_ranks.slots(geometry, pos, act) if info is None else None
         for i in np.flatnonzero(act):
             t0 = time.perf_counter()
             if info is None:
-                problem = local_problem(i, pos, act, geometry, obstacles, params, assignment)
+                problem = local_problem(i, pos, act, geometry, obstacles, params, assignment,
+                                        slots=slots)
             else:                          # i's own view; anonymous: its own assignment
                 view = info.view(i, float(times[k]), act)
                 problem = local_problem(i, view.positions, view.known, geometry, obstacles,
-                                        params, **(view.margin_arguments() if margins else {}))
+                                        params, **(view.margin_arguments() if margins else {}),
+                                        slots=own_ranks[i].slots(geometry, view.positions,
+                                                                 view.known))
             result = planner.step(problem, rngs[i])
             run.step_ms.append((time.perf_counter() - t0) * 1e3)
             run.iterations.append(result.iterations)

@@ -308,10 +308,34 @@ def _refine(rel, tpl, theta0, width, perm) -> tuple[float, float]:
     return (float(res.x), float(res.fun)) if res.fun < w0 else (float(theta0), w0)
 
 
-def converged(positions, geometry: FormationGeometry, active=None, tol: float = 0.1) -> bool:
+#: Angles closer than this (rad) count as a tie, broken by sysid.
+ANGLE_TIE_RAD = 1e-9
+
+
+def cyclic_ranks(positions, active, rendezvous) -> np.ndarray:
+    """Slots (n,) (-1 inactive): the active vehicles' cyclic order of angle around
+    ``rendezvous`` (counter-clockwise, ENU), rank 0 at the lowest index."""
+    pos = np.asarray(positions, dtype=float)
+    idx = np.flatnonzero(np.asarray(active, dtype=bool))
+    slots = np.full(pos.shape[0], -1, dtype=np.intp)
+    if idx.size == 0:
+        return slots
+    rel = pos[idx] - np.asarray(rendezvous, dtype=float)
+    ang = np.mod(np.arctan2(rel[:, 1], rel[:, 0]), 2.0 * np.pi)
+    ang = np.where(np.isfinite(ang), np.round(ang / ANGLE_TIE_RAD) * ANGLE_TIE_RAD, 0.0)
+    order = idx[np.lexsort((idx, ang))]
+    order = np.roll(order, -int(np.flatnonzero(order == idx[0])[0]))
+    slots[order] = np.arange(idx.size)
+    return slots
+
+
+def converged(positions, geometry: FormationGeometry, active=None, tol: float = 0.1,
+              reranked: bool = False) -> bool:
     """Every active vehicle within ``tol`` m of its desired distance to Pd and every pair of
     active vehicles within ``tol`` m of its desired distance (docs/command-line.md, "swarm-sitl bench"). Anonymous
-    formations are checked under the assignment computed from these positions."""
+    formations are checked under the assignment computed from these positions. ``reranked``:
+    a fixed circle also counts in the vehicles' cyclic order around Pd (the ranks
+    planning.ranks decides after a reconfiguration), not only in the rank order."""
     pos = np.asarray(positions, dtype=float)
     idx = geometry._active_index(active)
     if idx.size == 0:
@@ -319,6 +343,13 @@ def converged(positions, geometry: FormationGeometry, active=None, tol: float = 
     act = np.zeros(geometry.n, bool)
     act[idx] = True
     slots = geometry.assign(pos, act).slots if geometry.assignment == "anonymous" else None
+    if (reranked and slots is None and geometry.distances is None
+            and not _converged_under(pos, idx, geometry, act, None, tol)):
+        slots = cyclic_ranks(pos, act, geometry.rendezvous)
+    return _converged_under(pos, idx, geometry, act, slots, tol)
+
+
+def _converged_under(pos, idx, geometry: FormationGeometry, act, slots, tol: float) -> bool:
     dip = geometry.rendezvous_distances(act, slots)[idx]
     r = np.linalg.norm(pos[idx] - geometry.rendezvous, axis=1)
     if np.any(np.abs(r - dip) > tol):

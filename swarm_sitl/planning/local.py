@@ -21,7 +21,7 @@ import numpy as np
 
 from swarm_sitl.planning.formation import Assignment, FormationGeometry
 from .config import PlannerParams
-from .margin import LOST_MARGIN_CAP_M, SIGMA_K, information_margins, possible_speed
+from .margin import SIGMA_K, information_margins, lost_kept, possible_speed
 from .problem import LocalProblem
 
 #: Extra keep-out (m) around a lost vehicle's last known position, on top of c, in the
@@ -46,14 +46,33 @@ def neighbour_indices(i: int, positions: np.ndarray, active: np.ndarray,
     return cand
 
 
+def _span(formation: FormationGeometry) -> float:
+    """The formation's diameter, m: 2 r for a circle, the largest desired distance of Ad."""
+    if formation.distances is not None:
+        return float(np.max(formation.distances))
+    return 2.0 * float(formation.radius)
+
+
+def _checked_slots(slots, active: np.ndarray) -> np.ndarray:
+    """``slots`` (n,) as intp: the active vehicles' must be a permutation of 0..k-1."""
+    sl = np.asarray(slots).reshape(-1)
+    if sl.shape != active.shape or not np.array_equal(
+            np.sort(sl[active]), np.arange(int(active.sum()))):
+        raise ValueError("slots: the active vehicles' ranks must be a permutation of "
+                         f"0..{int(active.sum()) - 1}, got {sl.tolist()}")
+    return sl.astype(np.intp)
+
+
 def local_problem(i: int, positions, active, formation: FormationGeometry, obstacles,
                   params: PlannerParams, assignment: Assignment | None = None, *,
                   ages=None, sigmas=None, speed_mps: float | None = None,
-                  sigma_k: float = SIGMA_K) -> LocalProblem:
+                  sigma_k: float = SIGMA_K, slots=None) -> LocalProblem:
     """Vehicle i's problem at time t from every vehicle's position (n,2) and activity (n,).
 
     ``assignment`` (anonymous formations only) is the shared slot assignment; when omitted
     it is computed here from ``positions`` (the same result every vehicle computes).
+    ``slots`` (fixed formations, keyword-only): the ranks (n,) decided at the last
+    membership change (planning.ranks.Ranks); None keeps the thesis's rank order.
 
     Old or uncertain information (planning.margin; all keyword-only, defaults = the
     thesis's exact, instant information, nothing changes):
@@ -63,8 +82,9 @@ def local_problem(i: int, positions, active, formation: FormationGeometry, obsta
     v_max (default step_bound * sqrt(2) / period_s); ``sigma_k``: k. Under the hard
     safety constraint each neighbour's keep-out becomes c + step_bound * sqrt(2) +
     v_max * age_j + k (sigma_i + sigma_j) (LocalProblem.neighbour_margins), each lost
-    vehicle's c + LOST_VEHICLE_MARGIN_M + min(that, LOST_MARGIN_CAP_M), and each static
-    obstacle's c + k sigma_i (its position is known exactly, vehicle i's own is not)."""
+    vehicle's c + LOST_VEHICLE_MARGIN_M + that (dropped once v_max * age_j exceeds the
+    formation's span, planning.margin.lost_kept), and each static obstacle's c + k sigma_i
+    (its position is known exactly, vehicle i's own is not)."""
     pos = np.asarray(positions, dtype=float)
     act = np.asarray(active, dtype=bool)
     n = formation.n
@@ -76,14 +96,18 @@ def local_problem(i: int, positions, active, formation: FormationGeometry, obsta
     obs = np.asarray(obstacles, dtype=float).reshape(-1, 2)
     nb = neighbour_indices(i, pos, act, params.neighbourhood_range, params.lambda_nearest)
     lost = np.flatnonzero(~act)
-    all_obstacles = np.vstack([obs, pos[lost]]) if lost.size else obs
-    obstacle_margins = np.zeros(all_obstacles.shape[0])
-    obstacle_margins[obs.shape[0]:] = LOST_VEHICLE_MARGIN_M          # the pos[lost] rows
     extra = None
     if ages is not None or sigmas is not None:
         speed = possible_speed(params.step_bound, params.period_s) if speed_mps is None else speed_mps
         extra = information_margins(i, n, ages, sigmas, speed_mps=float(speed), sigma_k=sigma_k)
-        obstacle_margins[obs.shape[0]:] += np.minimum(extra[lost], LOST_MARGIN_CAP_M)
+        if ages is not None:         # the keep-out fades: dropped past the formation's span
+            lost = lost[lost_kept(np.asarray(ages, dtype=float)[lost], speed_mps=float(speed),
+                                  span_m=_span(formation))]
+    all_obstacles = np.vstack([obs, pos[lost]]) if lost.size else obs
+    obstacle_margins = np.zeros(all_obstacles.shape[0])
+    obstacle_margins[obs.shape[0]:] = LOST_VEHICLE_MARGIN_M          # the pos[lost] rows
+    if extra is not None:
+        obstacle_margins[obs.shape[0]:] += extra[lost]
         if sigmas is not None:       # a static obstacle is where the map says; we are not
             obstacle_margins[:obs.shape[0]] += sigma_k * float(np.asarray(sigmas, dtype=float)[i])
     if formation.assignment == "anonymous":
@@ -93,9 +117,10 @@ def local_problem(i: int, positions, active, formation: FormationGeometry, obsta
         rendezvous = assignment.targets[i]
         rendezvous_distance = 0.0
     else:
-        slots = None
+        if slots is not None:
+            slots = _checked_slots(slots, act)
         rendezvous = formation.rendezvous
-        rendezvous_distance = float(formation.rendezvous_distances(act)[i])
+        rendezvous_distance = float(formation.rendezvous_distances(act, slots)[i])
     desired = formation.desired_matrix(act, slots)[i, nb]
     margin = params.step_bound * math.sqrt(2.0) if params.hard_safety else 0.0
     return LocalProblem(position=pos[i], rendezvous=rendezvous,

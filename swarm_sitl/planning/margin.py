@@ -25,11 +25,23 @@ per horizontal axis (fcs.estimator). So the constraint is tightened, per neighbo
   GNSS bias, so this is a per-instant figure, not a per-flight one).
 
 The TRUE separation then stays >= c while the information is no older and no worse than
-stated. Vehicles lost through K(t) (eq. 5.1), kept as obstacles at their last position,
-get the same margin on top of LOST_VEHICLE_MARGIN_M, capped at LOST_MARGIN_CAP_M: a
-vehicle stale beyond its lease is dead, landed or out of radio reach, and an uncapped
-v_max * age would soon fence off the whole scene; a lost vehicle still flying nearby is
-the proximity sensor's business (sim.proximity), which gives it a fresh position.
+stated.
+
+Vehicles lost through K(t) (eq. 5.1) are kept as obstacles at their last known position
+(planning.local) with the same margin on top of LOST_VEHICLE_MARGIN_M, uncapped: the
+keep-out is the disc the vehicle may have reached since, so one that flies on (cut off
+by a partition, out of radio reach) is still avoided, and one that landed or died is
+avoided too much, never too little. The disc fades out: it is dropped once its reach
+v_max * age exceeds the formation's span (its diameter: 2 r for a circle, the largest
+desired distance of an explicit Ad; :func:`lost_kept`). From then on it covers the whole
+formation from wherever it stands, so the last position no longer says where the vehicle
+is not, and keeping it would push the formation away for ever (a dead vehicle). For
+six-agents (r = 6 m, v_max = 0.354 m/s) that is 34 s after the vehicle was last heard:
+a partition shorter than that keeps the true separation >= c without any sensor; past
+it, a vehicle still flying nearby is the proximity sensor's business (sim.proximity),
+which gives it a fresh position. (Until session 5 the margin was capped at 2 m and kept
+for ever: a group cut off for 20 s walked through that cap, 0.09 m true separation, and
+the rest settled 0.12 m off their formation around the stale positions.)
 
 Defaults (no ages, no sigmas) leave every margin at 0: the thesis scenarios, whose
 [network] and [sensors] are absent, are planned exactly as before.
@@ -42,8 +54,9 @@ import numpy as np
 
 #: k: position 1-sigmas added to the keep-out (per-instant one-sided 97.7 % at 2).
 SIGMA_K = 2.0
-#: Largest age + uncertainty margin (m) on a lost vehicle kept as an obstacle.
-LOST_MARGIN_CAP_M = 2.0
+#: A lost vehicle's keep-out is dropped once its reach v_max * age exceeds this many
+#: formation spans (:func:`lost_kept`).
+LOST_REACH_SPANS = 1.0
 
 
 def possible_speed(step_bound: float, period_s: float) -> float:
@@ -77,3 +90,11 @@ def information_margins(i: int, n: int, ages=None, sigmas=None, *, speed_mps: fl
     out = speed_mps * age + sigma_k * (sig[i] + sig)
     out[i] = 0.0
     return out
+
+
+def lost_kept(ages, *, speed_mps: float, span_m: float) -> np.ndarray:
+    """Which lost vehicles (``ages`` (k,) s since each was last heard) are still kept out:
+    those whose reach ``speed_mps * age`` is at most LOST_REACH_SPANS * ``span_m`` (m, the
+    formation's diameter). Returns a bool mask (k,)."""
+    age = np.asarray(ages, dtype=float).reshape(-1)
+    return speed_mps * age <= LOST_REACH_SPANS * float(span_m) + 1e-9

@@ -8,7 +8,7 @@ import pytest
 from swarm_sitl.planning import PlannerParams, evaluate, local_problem, make_planner
 from swarm_sitl.planning.formation import geometry
 from swarm_sitl.planning.local import LOST_VEHICLE_MARGIN_M
-from swarm_sitl.planning.margin import (LOST_MARGIN_CAP_M, SIGMA_K, information_margins,
+from swarm_sitl.planning.margin import (SIGMA_K, information_margins, lost_kept,
                                         possible_speed)
 
 P = PlannerParams()
@@ -74,17 +74,24 @@ def test_neighbour_keep_out_grows_with_age_and_sigma():
     assert fast.neighbour_margins[0] == pytest.approx(2.0)
 
 
-def test_lost_vehicle_margin_is_capped():
+def test_a_lost_vehicles_keep_out_grows_with_its_reach_then_is_dropped():
+    """The disc it may have reached since it was last heard, uncapped, until that reach
+    covers the formation's span (2 r = 12 m: 33.9 s at v_max = 0.354 m/s)."""
     geo, pos = _hexagon()
     act = np.array([1, 0, 1, 1, 1, 1], bool)
-    ages = np.full(6, 1000.0)
-    prob = local_problem(2, pos, act, geo, [(0.0, 0.0)], P, ages=ages)
-    rows = {tuple(o): m for o, m in zip(prob.obstacles.tolist(), prob.obstacle_margins)}
-    assert rows[(0.0, 0.0)] == 0.0                                   # static: never
-    assert rows[tuple(pos[1])] == pytest.approx(LOST_VEHICLE_MARGIN_M + LOST_MARGIN_CAP_M)
-    small = local_problem(2, pos, act, geo, [], P, ages=np.full(6, 0.5))
-    assert small.obstacle_margins[0] == pytest.approx(
-        LOST_VEHICLE_MARGIN_M + 0.5 * possible_speed(P.step_bound, P.period_s))
+    v = possible_speed(P.step_bound, P.period_s)
+    for age in (0.5, 20.0, 33.5):
+        prob = local_problem(2, pos, act, geo, [(0.0, 0.0)], P, ages=np.full(6, age))
+        rows = {tuple(o): m for o, m in zip(prob.obstacles.tolist(), prob.obstacle_margins)}
+        assert rows[(0.0, 0.0)] == 0.0                               # static: never
+        assert rows[tuple(pos[1])] == pytest.approx(LOST_VEHICLE_MARGIN_M + v * age)
+    gone = local_problem(2, pos, act, geo, [(0.0, 0.0)], P, ages=np.full(6, 34.0))
+    assert gone.obstacles.tolist() == [[0.0, 0.0]]
+    assert lost_kept([12.0 / v - 0.01, 12.0 / v + 0.01], speed_mps=v, span_m=12.0).tolist() \
+        == [True, False]
+    # without ages (the thesis's exact information) it is kept where it is, for ever
+    exact = local_problem(2, pos, act, geo, [], P)
+    assert exact.obstacle_margins.tolist() == [LOST_VEHICLE_MARGIN_M]
 
 
 def test_a_static_obstacle_is_kept_k_own_sigmas_further_away():

@@ -3,10 +3,11 @@ at 5 m, 0.5 s into FORMATION, as in tests/integration/test_host_faults.py).
 
 Each level of the K(t) chain (eq. 5.1) is checked with the in-process models: the
 neighbour table drops vehicle 5 once its liveliness token is gone, the local problem is
-rebuilt over the pentagon of the five, and the in-process fleet flies the same loss. The
-last is a known defect of the fixed-order planner, not of the bus or of the launcher's
-judgement: the five settle in a local minimum (vehicles 4 and 6 in each other's place on
-the circle, cost ~128) with the same figures as the real processes.
+rebuilt over the pentagon of the five, and the in-process fleet flies the same loss.
+With the thesis's fixed ranks the five settled in a local minimum (vehicles 4 and 6 in
+each other's place on the circle, cost ~128), as the real processes did; since the ranks
+follow the vehicles' cyclic order around Pd after a reconfiguration (planning.ranks) they
+form the pentagon.
 """
 from __future__ import annotations
 
@@ -14,7 +15,6 @@ import math
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from swarm_sitl.offline.fleet import geometry_of, run_fleet
 from swarm_sitl.planning import formation
@@ -61,11 +61,13 @@ def test_the_in_process_fleet_losing_vehicle_3_at_the_same_moment_re_forms():
     assert run.converged_at_s is not None and run.min_separation_m >= 1.0
 
 
-@pytest.mark.xfail(strict=True, reason="fixed-order planner: after losing vehicle 5 at the "
-                   "formation's start the five settle with 4 and 6 swapped (a local minimum)")
 def test_the_in_process_fleet_losing_vehicle_5_at_the_formation_start_re_forms():
     sc = lost_five_at(0.5)
     run = run_fleet(sc, seed=1, duration_s=200.0)
     final, act = run.positions[-1], run.active[-1]
-    assert formation.converged(final, geometry_of(sc), act, tol=sc.planner.tolerance)
-    assert run.converged_at_s is not None
+    geometry = geometry_of(sc)
+    assert formation.converged(final, geometry, act, tol=sc.planner.tolerance, reranked=True)
+    assert run.converged_at_s is not None and run.min_separation_m >= sc.planner.safety_distance
+    # a regular pentagon, in another order than the ranks (the thesis's ranks would need
+    # two of the five to pass each other: the local minimum this test was an xfail for)
+    assert not formation.converged(final, geometry, act, tol=sc.planner.tolerance)
