@@ -80,13 +80,22 @@ def variant(scenario, curve: str, x: float, at_s: float):
 
 
 def formation_error(positions, geometry, active) -> float:
-    """Largest |distance - desired| (m) over Pd and every pair of active vehicles (fixed order)."""
+    """Largest |distance - desired| (m) over Pd and every pair of active vehicles (fixed
+    order: the rank order or, for a circle, the vehicles' cyclic order around Pd, the
+    ranks planning.ranks uses after a reconfiguration; the smaller)."""
+    from swarm_sitl.planning.formation import cyclic_ranks
+
     idx = np.flatnonzero(active)
     r = np.linalg.norm(positions[idx] - geometry.rendezvous, axis=1)
-    err = np.abs(r - geometry.rendezvous_distances(active)[idx])
     d = np.linalg.norm(positions[idx][:, None] - positions[idx][None], axis=2)
-    desired = geometry.desired_matrix(active)[np.ix_(idx, idx)]
-    return float(max(err.max(initial=0.0), np.abs(d - desired).max(initial=0.0)))
+    orders = [None] + ([cyclic_ranks(positions, active, geometry.rendezvous)]
+                       if geometry.distances is None else [])
+    errors = []
+    for slots in orders:
+        err = np.abs(r - geometry.rendezvous_distances(active, slots)[idx])
+        desired = geometry.desired_matrix(active, slots)[np.ix_(idx, idx)]
+        errors.append(max(err.max(initial=0.0), np.abs(d - desired).max(initial=0.0)))
+    return float(min(errors))
 
 
 def one_run(task) -> dict:

@@ -165,7 +165,7 @@ class ConvergenceWatch:
         xy = np.array([positions[s][:2] for s in self.sysids], dtype=float)
         mask = np.array([active.get(s, False) for s in self.sysids], dtype=bool)
         ok = bool(mask.any()) and bool(self._formation.converged(xy, self.geometry, mask,
-                                                                 tol=self.tolerance))
+                                                                 tol=self.tolerance, reranked=True))
         if not ok:
             self.streak_from_s = None
             return False

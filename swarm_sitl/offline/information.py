@@ -16,9 +16,11 @@ what the networked swarm (``swarm-sitl up``) gets:
   sender (samples can overtake each other with jitter);
 - **liveliness** (eq. 5.1): a neighbour not heard (no sample arrived) for ``lease_s`` is
   dropped from i's K(t) and kept as an obstacle at its last known position (as a lost
-  vehicle is, :func:`swarm_sitl.planning.local_problem`); heard again, it rejoins. Before
-  the first sample, i knows the roster's start positions (the scenario) but not that the
-  vehicle is alive: it is an obstacle there;
+  vehicle is, :func:`swarm_sitl.planning.local_problem`; with the margin its keep-out
+  grows with the time since and is dropped past the formation's span, planning.margin);
+  heard again, it rejoins. Before the first sample, i knows the roster's start positions
+  (the scenario) but not that the vehicle is alive: it is an obstacle there, its position
+  as of t = 0 (age t);
 - **GNSS** (:class:`swarm_sitl.sim.gnss.Gnss`, seed = the run seed, per sysid): a vehicle's
   own position estimate is its true position plus the error of its last valid fix (a
   dropout holds the last error: the IMU bridges the gap, modelled as perfect);
@@ -49,15 +51,15 @@ from swarm_sitl.sim.radio import LinkModel
 #: cannot import): 10 Hz, fewer so that one vehicle decodes at most 200 states/s, >= 2 Hz.
 BUS_RATE_HZ, BUS_DELIVERIES_PER_S, BUS_MIN_RATE_HZ = 10.0, 200.0, 2.0
 DEFAULT_LEASE_S = 2.0
-#: Age (s) given to the planner for a vehicle never heard: its margin is capped anyway
-#: (planning.margin.LOST_MARGIN_CAP_M); the planner wants finite ages.
+#: Largest age (s) given to the planner (it wants finite ages); a vehicle never heard is
+#: aged from t = 0, when it stood at its roster start.
 NEVER_HEARD_AGE_S = 1e6
 _EPS = 1e-9
 
 
 class View(NamedTuple):
     """What vehicle i plans with: positions (n,2) m; K_i(t) membership (n,); ages (n,) s
-    (inf: never heard); sigmas (n,) m, each position's 1-sigma error per axis."""
+    (never heard: since t = 0, its roster start); sigmas (n,) m, each position's 1-sigma error per axis."""
     positions: np.ndarray
     known: np.ndarray
     ages: np.ndarray
@@ -200,7 +202,7 @@ class Information:
         and stays where i last knew it."""
         act = np.asarray(active, dtype=bool)
         pos = self.belief[i].copy()
-        ages = t_s - self.sent_at[i]
+        ages = t_s - np.maximum(self.sent_at[i], 0.0)       # never heard: the start at 0
         sigmas = np.full(self.n, self.sigma_m)
         fresh = act & (t_s - self.heard_at[i] <= self.lease_s + _EPS)
         pos[i] = self.own_position(i, t_s)

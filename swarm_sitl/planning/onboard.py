@@ -16,6 +16,7 @@ from swarm_sitl.planning import formation, make_planner
 from swarm_sitl.planning.config import PlannerParams
 from swarm_sitl.planning.local import local_problem
 from swarm_sitl.planning.margin import SIGMA_K
+from swarm_sitl.planning.ranks import Ranks
 
 
 @dataclass(frozen=True)
@@ -99,6 +100,7 @@ class OnboardPlanner:
         self.last_cost: float | None = None
         self.last_feasible = True
         self.steps = 0
+        self.ranks = Ranks()          # the thesis's ranks until K(t) loses a member
 
     def set_params(self, params: PlannerParams) -> None:
         self.params = params
@@ -133,13 +135,15 @@ class OnboardPlanner:
         geometry = formation.geometry(
             self.target.rendezvous, radius=self.target.radius, distances=self.target.distances,
             n=n, assignment=self.target.assignment)
+        slots = self.ranks.slots(geometry, positions, active)       # None: the thesis's
+        ranked = {} if slots is None else {"slots": slots}
         if info is None:
             problem = local_problem(self.sysid - 1, positions, active, geometry,
-                                    self.obstacles, self.params)
+                                    self.obstacles, self.params, **ranked)
         else:
             problem = local_problem(self.sysid - 1, positions, active, geometry, self.obstacles,
                                     self.params, ages=ages, sigmas=sigmas,
-                                    speed_mps=info.speed_mps, sigma_k=info.sigma_k)
+                                    speed_mps=info.speed_mps, sigma_k=info.sigma_k, **ranked)
         result = self.planner.step(problem, self.rng)
         self.steps += 1
         self.last_cost = float(result.cost)

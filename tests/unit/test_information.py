@@ -151,8 +151,9 @@ def test_the_view_gives_the_planner_each_positions_age_and_uncertainty():
     k = info(LinkModel(base=LinkParams(latency_s=0.5)), gnss=GnssParams(noise_m=0.3, bias_m=0.4))
     k.advance(0.0, STARTS, ALL)
     args = k.view(0, 0.0, ALL).margin_arguments()
-    assert args["ages"][0] == 0.0 and np.isfinite(args["ages"]).all()   # never heard: capped
-    assert args["ages"][1] == information.NEVER_HEARD_AGE_S
+    assert args["ages"][0] == 0.0 and np.isfinite(args["ages"]).all()
+    assert args["ages"][1] == 0.0                    # never heard: its start, as of t = 0
+    assert k.view(0, 0.25, ALL).margin_arguments()["ages"][1] == pytest.approx(0.25)
     assert args["sigmas"] == pytest.approx([0.5, 0.5, 0.5])
     k.advance(1.0, STARTS, ALL)
     assert k.view(0, 1.0, ALL).margin_arguments()["ages"][1:] == pytest.approx([0.5, 0.5])
