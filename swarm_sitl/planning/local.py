@@ -71,8 +71,8 @@ def local_problem(i: int, positions, active, formation: FormationGeometry, obsta
 
     ``assignment`` (anonymous formations only) is the shared slot assignment; when omitted
     it is computed here from ``positions`` (the same result every vehicle computes).
-    ``slots`` (fixed formations, keyword-only): the ranks (n,) decided at the last
-    membership change (planning.ranks.Ranks); None keeps the thesis's rank order.
+    ``slots`` (fixed formations, keyword-only): the ranks (n,) of planning.ranks.Ranks
+    after a reconfiguration (the cyclic order around Pd); None keeps the thesis's ranks.
 
     Old or uncertain information (planning.margin; all keyword-only, defaults = the
     thesis's exact, instant information, nothing changes):

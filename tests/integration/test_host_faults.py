@@ -137,9 +137,10 @@ def test_a_vehicle_sigkilled_from_outside_is_reported_and_the_launcher_exits_3(p
     assert launcher.wait_exit(20) == 3, report
     assert report["converged"] is False and report["died"] == ["vehicle-5"], report
     assert report["lost"] == [5], report
-    # report["formation_converged"] is not asserted: losing vehicle 5 this early leaves the
-    # fixed-order planner in a local minimum (4 and 6 swapped on the circle), the same in the
-    # in-process fleet; tests/unit/test_loss_of_vehicle_5.py holds it as a strict xfail.
+    # report["formation_converged"] is not asserted: this test is about reporting a death.
+    # With the thesis's fixed ranks the five froze in a local minimum (4 and 6 swapped on
+    # the circle); planning.ranks re-ranks them, checked in-process by
+    # tests/unit/test_loss_of_vehicle_5.py.
     assert [e["name"] for e in report["exited"]] == ["vehicle-5"]
     stopped = launcher.wait_json(lambda o: o.get("event") == "stopped", 5)
     assert stopped["code"] == 3
