@@ -78,15 +78,18 @@ from swarm_sitl.sim.physics import State
 
 @dataclass(frozen=True)
 class Reference:
-    """Position (ENU, m), velocity feed-forward (ENU, m/s), yaw (ENU, rad)."""
+    """Position (ENU, m), velocity feed-forward (ENU, m/s), yaw (ENU, rad), acceleration
+    feed-forward (ENU, m/s^2: x-y as the tilt atan(a / g) added to the x-y loop's, z added
+    to the altitude loop's acceleration; ours, the thesis's laws have none)."""
 
     position: tuple[float, float, float]
     velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)
     yaw: float = 0.0
     yaw_enabled: bool = True
+    acceleration: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
-        for name in ("position", "velocity"):
+        for name in ("position", "velocity", "acceleration"):
             value = tuple(float(v) for v in getattr(self, name))
             if len(value) != 3 or not all(math.isfinite(v) for v in value):
                 raise ValueError(f"Reference.{name}: must be 3 finite numbers, got {value}")
@@ -168,6 +171,10 @@ class Controller:
         (xr, yr, zr), (vxr, vyr, vzr) = ref.position, ref.velocity
         ux = g.k_pos * (xr - x) + g.k_vel * (vxr - vx)     # x-y loop, rad of tilt
         uy = g.k_pos * (yr - y) + g.k_vel * (vyr - vy)
+        axr, ayr, azr = ref.acceleration
+        if axr or ayr:                                      # feed-forward: tilt for a_ref
+            ux += math.atan(axr / GRAVITY_MPS2)
+            uy += math.atan(ayr / GRAVITY_MPS2)
         if yaw_enabled:          # the airframe can hold a heading (whether or not asked to)
             tau_phi, tau_theta = self._tilt_torques(ux, uy, phi, theta, psi, p, q)
         else:
@@ -175,6 +182,8 @@ class Controller:
         # altitude (eq. 2.25 + gravity feed-forward + tilt compensation)
         ez = zr - z
         az_pd = g.kp_z * ez + g.kd_z * (vzr - vz)
+        if azr:
+            az_pd += azr
         if not state.on_ground and abs(az_pd + g.ki_z * self.integral_z) < g.max_vertical_accel:
             # conditional integration: no wind-up while saturated (climbs, on the ground)
             self.integral_z = _sat(self.integral_z + ez * dt, g.max_integral_z)

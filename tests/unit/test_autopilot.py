@@ -336,27 +336,76 @@ def test_agent_loss_makes_it_inactive_and_land_where_it_is(airframe, tmp_path):
 
 # ----------------------------------------------------------------------------- formation
 def test_with_a_scenario_it_takes_off_and_flies_formation_by_bounded_steps(airframe, tmp_path):
+    """Every tau the planner's step h (|h_x|, |h_y| <= bound) becomes the end of the
+    reference's path (eq. 3.16); the reference moves smoothly from one planned point to
+    the next, never further per axis than the step, and reaches each at rest."""
     sc = write_scenario(tmp_path)
     ap = make(airframe, sc)
-    refs = []
+    refs, paths = [], []
 
     def record(a):
         if a.mode is FlightMode.FORMATION:
             refs.append((a.time_s, np.array(a.snapshot().position_target_m[:2])))
+            path = a.modes.formation.path
+            if path is not None and (not paths or paths[-1] is not path):
+                paths.append(path)
 
     fly(ap, 30.0, each=record)
-    assert ap.mode is FlightMode.FORMATION and refs
-    times = np.array([t for t, _ in refs])
+    assert ap.mode is FlightMode.FORMATION and refs and len(paths) >= 5
+    bound, tau = sc.planner.step_bound, sc.planner.period_s
+    for before, path in zip(paths, paths[1:]):
+        assert path.t0 - before.t0 >= tau - DT - 1e-9                    # one step per tau
+        assert path.p0 == pytest.approx(before.p1, abs=1e-9)             # from the last point
+        assert np.all(np.abs(np.subtract(path.p1, path.p0)) <= bound + 1e-9)
+        assert path.v0 == (0.0, 0.0) and path.duration == pytest.approx(tau)
     xy = np.array([r for _, r in refs])
-    jumps = np.flatnonzero(np.any(np.abs(np.diff(xy, axis=0)) > 1e-12, axis=1))
-    bound = sc.planner.step_bound
-    assert np.all(np.abs(np.diff(xy, axis=0)) <= bound + 1e-9)          # |h_x|, |h_y| <= bound
-    assert len(jumps) >= 5
-    gaps = np.diff(times[jumps + 1])
-    assert np.all(gaps >= sc.planner.period_s - DT - 1e-9)              # one step per tau
+    assert np.all(np.abs(np.diff(xy, axis=0)) <= bound + 1e-9)
     start_error = abs(np.linalg.norm(xy[0] - sc.formation.rendezvous) - sc.formation.radius)
     end_error = abs(np.linalg.norm(xy[-1] - sc.formation.rendezvous) - sc.formation.radius)
     assert start_error > 0.5 and end_error < 0.1                     # it reached the circle
+
+
+def test_in_formation_the_vehicle_is_at_its_reference_when_each_step_starts(airframe, tmp_path):
+    """The path's velocity and acceleration feed-forward keep the vehicle on it: at every
+    planner step after the first it is within 3 cm of the planned point (the thesis's
+    agents are at their references; a jumped reference left it 0.33 m behind)."""
+    sc = write_scenario(tmp_path, rendezvous=(12.0, 6.0))
+    ap = make(airframe, sc)
+    errors, seen = [], []
+
+    def record(a):                  # after the tick that planned: one tick into the path
+        path = a.modes.formation.path
+        if a.mode is FlightMode.FORMATION and path is not None and (not seen or seen[-1] is not path):
+            seen.append(path)
+            errors.append(float(np.hypot(*(a.sim.state.position[:2] - np.array(path.p0)))))
+
+    fly(ap, 30.0, each=record)
+    assert len(errors) >= 20
+    assert max(errors[1:]) < 0.03
+
+
+def test_a_formation_step_beyond_the_speed_and_acceleration_limits_is_flown_slower(airframe):
+    """FORM_STEP far beyond the thesis's: the path is stretched so that its speed and
+    acceleration stay within MPC_XY_VEL_MAX and MPC_ACC_HOR_MAX."""
+    ap = airborne(make(airframe), 3.0)
+    ap.params.set("MPC_XY_VEL_MAX", 2.0)
+    ap.params.set("MPC_ACC_HOR_MAX", 1.0)
+    ap.params.set("FORM_STEP", 5.0)
+    assert ap.start_formation(rendezvous_m=(40.0, 0.0), radius_m=2.0).ok
+    speeds, accels = [], []
+
+    def record(a):
+        g = a.guidance
+        speeds.append(math.hypot(g.velocity[0], g.velocity[1]))
+        accels.append(math.hypot(g.acceleration[0], g.acceleration[1]))
+
+    fly(ap, 10.0, each=record)
+    assert ap.modes.formation.path.duration > 1.0           # stretched past tau
+    assert max(speeds) <= 2.0 + 1e-9 and max(accels) <= 1.0 + 1e-9
+    assert max(speeds) > 1.0                                # and it did fly
+    assert ap.stop_formation().ok
+    fly(ap, DT)
+    assert ap.reference().acceleration == (0.0, 0.0, 0.0)   # feed-forward is formation's only
 
 
 def test_formation_commands_and_planner_parameters(airframe):
@@ -437,7 +486,7 @@ def test_a_planner_error_holds_the_reference_and_is_reported(airframe, monkeypat
 
     monkeypatch.setattr(planner, "step", broken)
     texts(ap)
-    held = ap.snapshot().position_target_m
+    held = (*ap.modes.formation.path.p1, ap.snapshot().position_target_m[2])  # the last planned point
     fly(ap, 2.0)
     assert ap.mode is FlightMode.FORMATION and ap.snapshot().position_target_m == pytest.approx(held)
     assert any(t.startswith("planner: vehicle index 0") for t in texts(ap))

@@ -126,3 +126,20 @@ def test_hover_thrust_is_weight_over_tilt_cosine():
     c = Controller(h.airframe)
     F, *_ = c.update(tilted, Reference(h.state.position), DT)
     assert F == pytest.approx(h.airframe.weight_n / math.cos(0.3), rel=1e-3)
+
+
+def test_acceleration_feed_forward_tilts_for_the_reference_acceleration():
+    """a_ref feeds atan(a / g) of tilt into the x-y loop (and a_z into the altitude loop);
+    zero, the command is exactly what it is without the field."""
+    h = _hovering()
+    state = h.state
+    still = Controller(h.airframe).update(state, Reference((0.0, 0.0, 5.0)), DT)
+    zero = Controller(h.airframe).update(state, Reference((0.0, 0.0, 5.0), acceleration=(0.0, 0.0, 0.0)), DT)
+    assert zero == still
+    pushed = Controller(h.airframe)
+    thrust = pushed.update(state, Reference((0.0, 0.0, 5.0), acceleration=(2.0, 0.0, 1.0)), DT)[0]
+    assert thrust - still[0] == pytest.approx(h.airframe.mass_kg * 1.0, rel=0.05)
+    phi_ref, theta_ref = pushed.attitude_ref            # heading east: +x is pitch
+    assert theta_ref == pytest.approx(math.atan(2.0 / 9.80665), abs=0.01) and phi_ref == pytest.approx(0.0, abs=1e-3)
+    with pytest.raises(ValueError, match="acceleration"):
+        Reference((0.0, 0.0, 1.0), acceleration=(float("inf"), 0.0, 0.0))

@@ -342,11 +342,12 @@ class Autopilot:
     def reference(self) -> Reference:
         """The controller's reference; rebuilt only when the guidance changed (hot path)."""
         g = self.guidance
-        key = (*g.position.tolist(), *g.velocity.tolist(), g.yaw, bool(self.vehicle.yaw_controllable))
+        key = (*g.position.tolist(), *g.velocity.tolist(), g.yaw, bool(self.vehicle.yaw_controllable),
+               *g.acceleration)
         if key != self._reference_key:
             self._reference_key = key
             self._reference_cache = Reference(position=key[0:3], velocity=key[3:6],
-                                              yaw=key[6], yaw_enabled=key[7])
+                                              yaw=key[6], yaw_enabled=key[7], acceleration=key[8:11])
         return self._reference_cache
 
     def _start_mission(self) -> None:

@@ -13,9 +13,11 @@
   older than
   ``COM_OF_LOSS_T`` wall seconds (the client streams on wall time, so at a speed-up
   of X that is X times as many swarm seconds) falls back to HOLD with an event;
-- FORMATION: every tau (``FORM_PERIOD``) the onboard planner moves the horizontal
-  reference by the step h it finds, ``Y_ref(t+tau) = Y_ref(t) + h`` (eq. 3.16), over the
-  neighbours' latest states with the fault mask K(t) of eq. 5.1;
+- FORMATION: every tau (``FORM_PERIOD``) the onboard planner finds a step h over the
+  neighbours' latest states with the fault mask K(t) of eq. 5.1, and the horizontal
+  reference flies a smooth path to ``Y_ref(t+tau) = Y_ref(t) + h`` (eq. 3.16), reaching it
+  at rest at t + tau (``guidance.PathSegment``: velocity and acceleration feed-forward,
+  within ``MPC_XY_VEL_MAX`` and ``MPC_ACC_HOR_MAX``);
 - LAND: descend at ``MPC_LAND_SPEED``, disarm on touchdown (:meth:`Modes.detect_touchdown`);
 - RTL: climb to ``RTL_RETURN_ALT``, fly home (or to the nearest rally point), land;
 - MISSION: the uploaded mission (``vehicles.autopilot.mission``).
@@ -32,8 +34,11 @@ import numpy as np
 
 from swarm_sitl.common.vehicle_api import FlightMode, Severity
 from vehicles.autopilot.guidance import (ARRIVE_ACCEPT_M, LAND_LEAD_M, TAKEOFF_ACCEPT_M,
-                                         TOUCHDOWN_HOLD_S, Setpoint, approach)
+                                         TOUCHDOWN_HOLD_S, PathSegment, Setpoint, approach,
+                                         formation_segment)
 from vehicles.autopilot.safety import NEAR_GROUND_M
+
+NO_ACCELERATION = (0.0, 0.0, 0.0)
 
 
 class Mode:
@@ -157,7 +162,16 @@ class Offboard(Mode):
 
 
 class Formation(Mode):
+    """FORMATION: every tau the planner's step h (eq. 3.16) becomes the end of the
+    reference's path (:func:`~vehicles.autopilot.guidance.formation_segment`), which the
+    vehicle flies with velocity and acceleration feed-forward; the altitude goes to the
+    formation's at the climb/descent speeds."""
+
     mode = FlightMode.FORMATION
+
+    def __init__(self, ap) -> None:
+        super().__init__(ap)
+        self.path: PathSegment | None = None     # the reference's path to the planned point
 
     def enter(self) -> None:
         ap = self.ap
@@ -165,6 +179,7 @@ class Formation(Mode):
         g = ap.guidance
         g.target = None
         g.position = np.array([g.position[0], g.position[1], g.position[2]])
+        self.path = None
         ap.planning.next_plan_s = ap.time_s
         ap.event(Severity.INFO, "formation started")
 
@@ -175,7 +190,6 @@ class Formation(Mode):
         vz = max(-descend * dt, min(climb * dt, dz))
         g.position = g.position.copy()
         g.position[2] += vz
-        g.velocity = np.array([0.0, 0.0, vz / dt])
         if ap.time_s + 1e-9 >= planning.next_plan_s:
             planner = planning.ensure_planner()
             planning.next_plan_s = ap.time_s + planner.params.period_s
@@ -183,8 +197,20 @@ class Formation(Mode):
                 h = planning.step(g.position[:2].copy())
             except ValueError as exc:      # a problem the planner cannot pose: hold this period
                 ap.event(Severity.ERROR, f"planner: {exc}")
-                return
-            g.position[:2] += h                                         # eq. 3.16
+                h = (0.0, 0.0)
+            moving = self.path is not None and ap.time_s < self.path.end_s - 1e-9
+            limits = ap.safety.limits()
+            self.path = formation_segment(
+                ap.time_s, planner.params.period_s, (float(g.position[0]), float(g.position[1])),
+                (float(g.velocity[0]), float(g.velocity[1])) if moving else (0.0, 0.0), h,
+                limits.xy, limits.accel)
+        if self.path is None:
+            g.velocity = np.array([0.0, 0.0, vz / dt])
+            return
+        (x, y), (vx, vy), (ax, ay) = self.path.sample(ap.time_s + dt)
+        g.position[0], g.position[1] = x, y
+        g.velocity = np.array([vx, vy, vz / dt])
+        g.acceleration = (ax, ay, 0.0)
 
 
 class Land(Mode):
@@ -269,12 +295,15 @@ class Modes:
         self._touchdown_since: float | None = None
 
     def run(self, dt: float) -> None:
-        """One tick of the current mode. A reference that is not finite (a bug: every
+        """One tick of the current mode (the acceleration feed-forward is zero unless the
+        mode sets it: only FORMATION does). A reference that is not finite (a bug: every
         input is checked before it gets here) is replaced by a hold where the vehicle is."""
-        self._run[self.ap.mode](dt)
         g = self.ap.guidance
-        p, v = g.position.tolist(), g.velocity.tolist()      # floats: cheaper than numpy sums
-        if not math.isfinite(p[0] + p[1] + p[2] + v[0] + v[1] + v[2] + g.yaw):   # the hot path
+        g.acceleration = NO_ACCELERATION
+        self._run[self.ap.mode](dt)
+        p, v, a = g.position.tolist(), g.velocity.tolist(), g.acceleration   # floats: cheaper than numpy sums
+        if not math.isfinite(p[0] + p[1] + p[2] + v[0] + v[1] + v[2] + a[0] + a[1] + a[2] + g.yaw):
+            g.acceleration = NO_ACCELERATION
             self.hold.enter()
             g.yaw = float(self.ap.vehicle.estimate().euler[2])
             self.ap.event(Severity.CRITICAL, "reference not finite: hold")

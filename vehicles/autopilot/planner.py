@@ -11,11 +11,12 @@ import numpy as np
 from swarm_sitl.common.vehicle_api import FlightMode, Severity
 from swarm_sitl.fcs.estimator import EstimatorParams, steady_sigma
 from swarm_sitl.planning.config import PlannerParams
-from swarm_sitl.planning.margin import SIGMA_K
+from swarm_sitl.planning.margin import SIGMA_K, possible_speed
 from swarm_sitl.planning.onboard import FormationTarget, NeighbourTable, OnboardPlanner, PlanningInfo
 from swarm_sitl.scenario.model import SensorsSpec
 from swarm_sitl.sim.proximity import ProximitySensor, TruthSource
 from vehicles import parameters as vp
+from vehicles.autopilot.guidance import PATH_PEAK_SPEED_FACTOR
 
 #: Default formation radius when neither scenario nor command gives one, m.
 DEFAULT_FORMATION_RADIUS_M = 5.0
@@ -108,7 +109,17 @@ class PlannerGlue:
         return PlanningInfo(now_s=ap.time_s, own_sigma_m=own_sigma,
                             neighbour_sigma_m=self.neighbour_sigma_m, sensed=sensed,
                             sensed_sigma_m=0.0 if sensor is None else sensor.noise_m,
-                            sigma_k=self.sigma_k)
+                            speed_mps=self.neighbour_speed(), sigma_k=self.sigma_k)
+
+    def neighbour_speed(self) -> float:
+        """v_max of the age margin (planning.margin), m/s: the fastest a neighbour's
+        reference moves. The thesis's reference moves step_bound * sqrt(2) per period
+        (a jump); ours flies a rest-to-rest path to it (``guidance.PathSegment``) whose
+        peak is 1.5 times that mean speed, and never above ``MPC_XY_VEL_MAX``. (A re-plan
+        before a path ended, after a K(t) change, can add the speed it had: once per change.)"""
+        params = self.ensure_planner().params
+        return min(PATH_PEAK_SPEED_FACTOR * possible_speed(params.step_bound, params.period_s),
+                   self.ap.safety.limits().xy)
 
     def on_param(self, name: str) -> None:
         """A planner parameter changed: the running planner takes it."""
