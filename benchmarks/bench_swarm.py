@@ -2,6 +2,7 @@
 
     python benchmarks/bench_swarm.py startup [--repeat 5] [--spawn fork|exec] [--bus-auth usrpwd|none|both]
     python benchmarks/bench_swarm.py scale [--sizes 6,20,50] [--seconds 30] [--bus-auth usrpwd|none|both]
+                                           [--neighbourhood-range 10] [--lambda 6]
     python benchmarks/bench_swarm.py speedup [--speedups 1,10,20,max] [--lockstep] [--deadline 300] [--start-delay 12]
     python benchmarks/bench_swarm.py payload
     (where one vehicle's CPU goes: benchmarks/bench_profile.py, needs py-spy)
@@ -206,9 +207,12 @@ def pss_mib(pid: int) -> float:
     return math.nan
 
 
-def grid_scenario(n: int, path: Path, spacing: float = 4.0, network: str | None = None) -> Path:
+def grid_scenario(n: int, path: Path, spacing: float = 4.0, network: str | None = None,
+                  neighbourhood_range: float = math.inf, lambda_nearest: int = 0) -> Path:
     """N vehicles on a square grid, to a circle around Pd 20 m east of the grid's centre;
-    ``network`` ("loss=0.1,latency_s=0.05"): those ``[network]`` keys (the link model on)."""
+    ``network`` ("loss=0.1,latency_s=0.05"): those ``[network]`` keys (the link model on);
+    ``neighbourhood_range`` / ``lambda_nearest``: the planner's l and lambda (eq. 3.6;
+    default the complete graph)."""
     side = math.ceil(math.sqrt(n))
     radius = max(6.0, 3.0 * n / (2 * math.pi))             # neighbours ~3 m apart on the circle
     lines = [f'name = "grid-{n}"', "duration_s = 600.0", "[formation]",
@@ -216,6 +220,9 @@ def grid_scenario(n: int, path: Path, spacing: float = 4.0, network: str | None 
              'shape = "circle"', f"radius = {radius:.2f}", "altitude = 5.0"]
     for i in range(n):
         lines += ["[[vehicles]]", f"start = [{(i % side) * spacing:.1f}, {(i // side) * spacing:.1f}]"]
+    if math.isfinite(neighbourhood_range) or lambda_nearest > 0:
+        lines += ["[planner]", f"neighbourhood_range = {neighbourhood_range if math.isfinite(neighbourhood_range) else 'inf'}",
+                  f"lambda_nearest = {int(lambda_nearest)}"]
     if network:
         lines += ["[network]", *(f"{k.strip()} = {float(v)}" for k, v in
                                  (item.split("=") for item in network.split(",")))]
@@ -229,14 +236,16 @@ def percentile(values: list[float], q: float) -> float:
 
 
 def bench_scale(sizes: list[int], seconds: float, bus_auth: str = "usrpwd",
-                network: str | None = None) -> list[dict]:
+                network: str | None = None, neighbourhood_range: float = math.inf,
+                lambda_nearest: int = 0) -> list[dict]:
     from swarm_sitl.common.clock import ScaledClock
     from swarm_sitl.launch.watch import SwarmWatch
     from swarm_sitl.scenario import load_scenario
     rows = []
     for n, mode in ((n, m) for n in sizes for m in auth_modes(bus_auth, 2 if bus_auth == "both" else 1)):
         scenario = grid_scenario(n, Path(tempfile.mkdtemp(prefix="bench-grid-")) / f"grid-{n}.toml",
-                                 network=network)
+                                 network=network, neighbourhood_range=neighbourhood_range,
+                                 lambda_nearest=lambda_nearest)
         gcs_port = free_udp_port()
         sink = UdpSink(gcs_port)
         launcher = Launcher(str(scenario), 1.0, gcs_port, "--ready-timeout", str(60 + 2 * n), n=n,
@@ -271,7 +280,11 @@ def bench_scale(sizes: list[int], seconds: float, bus_auth: str = "usrpwd",
         advanced = sum(last[s] - first[s] for s in last) / max(len(last), 1)
         cpu_per_sim_s = sum(cpu1[p] - cpu0[p] for p in pids[:-1]) / n / advanced if advanced > 0 else math.nan
         router_cpu = (cpu1[pids[-1]] - cpu0[pids[-1]]) / (wall1 - wall0)
+        watched = [s["bus"]["watched"] for s in stats if "watched" in s.get("bus", {})]
         rows.append({"vehicles": n, "bus_auth": mode, "network": network, "stats_from": len(stats), "ready_after_s": up["ready_after_s"],
+                     "neighbourhood_range": neighbourhood_range if math.isfinite(neighbourhood_range) else None,
+                     "lambda_nearest": lambda_nearest,
+                     "watched_median": statistics.median(watched) if watched else None,
                      "real_time_factor_min": min(rtf), "real_time_factor_median": round(statistics.median(rtf), 3),
                      "skipped_s_max": max(s["skipped_s"] for s in stats),
                      "window_lag_p50_s": round(percentile(lags, 50), 3),
@@ -389,6 +402,10 @@ def main() -> int:
     p.add_argument("--network", default=None, metavar="KEY=V,...",
                    help="[network] keys of the grid scenario, e.g. loss=0.1,latency_s=0.05 "
                         "(default none: perfect links, the link layer bypassed)")
+    p.add_argument("--neighbourhood-range", type=float, default=math.inf, metavar="L",
+                   help="[planner] neighbourhood_range of the grid scenario, m (default inf)")
+    p.add_argument("--lambda", dest="lambda_nearest", type=int, default=0, metavar="K",
+                   help="[planner] lambda_nearest of the grid scenario (default 0: all in range)")
     p = sub.add_parser("speedup")
     p.add_argument("--speedups", default="1,10,20,max",
                    help="comma-separated numbers, or max (lock-step as fast as the slowest vehicle)")
@@ -406,7 +423,8 @@ def main() -> int:
     elif args.what == "payload":
         print(json.dumps(bench_payload()))
     elif args.what == "scale":
-        bench_scale([int(x) for x in args.sizes.split(",")], args.seconds, args.bus_auth, args.network)
+        bench_scale([int(x) for x in args.sizes.split(",")], args.seconds, args.bus_auth, args.network,
+                    args.neighbourhood_range, args.lambda_nearest)
     else:
         bench_speedup([x.strip() for x in args.speedups.split(",")], args.deadline, args.start_delay,
                       args.lockstep)

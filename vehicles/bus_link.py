@@ -7,10 +7,17 @@ change, its network report (:mod:`swarm_sitl.bus.network_control`): the link mod
 applied, its neighbour count and the age of its oldest neighbour state (also in
 ``autopilot.status`` as ``neighbour_oldest_age_s``, streamed over MAVLink).
 
+With a finite neighbourhood (eq. 3.6; :mod:`swarm_sitl.bus.neighbourhood`) it also puts a
+beacon once per swarm second and, each bus period, watches the neighbourhood's full-rate
+states only (the watched count is ``bus_watched`` in ``autopilot.status`` and ``watched``
+in the network report); the bus rate is then 10 Hz whatever the swarm's size.
+
 Times: ``clock`` is the swarm clock (:class:`~swarm_sitl.common.clock.Clock`); rates are
 per swarm second, with wall-time floors so a fast swarm does not flood the bus.
 """
 from __future__ import annotations
+
+import math
 
 from swarm_sitl.common.clock import Clock, sleep_wall
 
@@ -20,11 +27,23 @@ BUS_MIN_RATE_HZ = 2.0       # ... but at least 2 Hz
 BUS_MIN_WALL_PERIOD_S = 0.05  # ... but at most 20 per wall second
 BUS_MAX_PERIOD_S = 0.5      # and at least 2 per swarm second (freshness is 2 swarm s)
 LOSS_CHECK_WALL_S = 0.04    # wall seconds between liveliness checks within a bus period
+RESELECT_S = 0.5            # swarm s between two choices of the watched neighbourhood
 
 
-def default_bus_rate(n_vehicles: int) -> float:
-    """10 Hz, or fewer so that one vehicle decodes at most ~200 states/s (~7 ms CPU)."""
+def default_bus_rate(n_vehicles: int, neighbourhood: bool = False) -> float:
+    """10 Hz, or fewer so that one vehicle decodes at most ~200 states/s (~7 ms CPU); with
+    a finite ``neighbourhood`` 10 Hz (it decodes its neighbours' states and the beacons)."""
+    if neighbourhood:
+        return BUS_RATE_HZ
     return max(BUS_MIN_RATE_HZ, min(BUS_RATE_HZ, BUS_DELIVERIES_PER_S / max(n_vehicles, 1)))
+
+
+def scenario_neighbourhood(scenario, lockstep: bool = False):
+    """The scenario planner's finite neighbourhood (``bus.neighbourhood.Neighbourhood``),
+    or None: the complete graph, no scenario, or lock-step (whose windows wait for every
+    member's state, so it watches the whole swarm)."""
+    from swarm_sitl.bus.neighbourhood import Neighbourhood
+    return None if scenario is None or lockstep else Neighbourhood.of(scenario.planner)
 
 
 async def bus_loop(bus, autopilot, clock: Clock, rate_hz: float = BUS_RATE_HZ,
@@ -32,24 +51,37 @@ async def bus_loop(bus, autopilot, clock: Clock, rate_hz: float = BUS_RATE_HZ,
     """Publish our state and read the neighbours' (and publish our fault reports).
     ``control``: the vehicle's network ControlReceiver (its reports), or None."""
     period = min(max(1.0 / rate_hz, BUS_MIN_WALL_PERIOD_S * clock.speedup), BUS_MAX_PERIOD_S)
-    next_t = clock.now()
-    next_report_t = next_t
+    next_report_t = clock.now()
+    beacons = Beacons(bus, autopilot) if bus.has_beacon else None
     while True:
-        publish_own(bus, autopilot)
+        bus.poll()                 # every ring, at the boundary (and at the hand-over below)
+        state = publish_own(bus, autopilot)
+        if beacons is not None:
+            beacons.step(state, clock.now())
+        boundary = aligned(clock.now(), period)       # the next multiple of the period
+        await _sleep_watching_losses(bus, autopilot, clock, boundary - 0.5 * period)
         fresh = hand_over(bus, autopilot)
         now = clock.now()
         if control is not None and (control.changed or now >= next_report_t):
             next_report_t = now + report_network(bus, autopilot, control, fresh, now)
-        next_t = max(next_t + period, clock.now())
-        await _sleep_watching_losses(bus, autopilot, clock, next_t)
+        await _sleep_watching_losses(bus, autopilot, clock, boundary)
 
 
-def publish_own(bus, autopilot) -> None:
+def aligned(t: float, period: float) -> float:
+    """The first multiple of ``period`` after swarm time ``t`` (s): every vehicle of the
+    swarm publishes on the same swarm-clock grid, so the router forwards the period's
+    states to each vehicle in a few batched messages instead of one wake-up per state."""
+    return (math.floor(t / period) + 1.0) * period
+
+
+def publish_own(bus, autopilot):
     """Publish our state and pending fault reports (one out of the payload's bounds is
-    counted as unsendable, not fatal)."""
+    counted as unsendable, not fatal); returns the state published (None: unsendable)."""
     from swarm_sitl.bus import FaultReport, NeighbourState, PayloadError
+    state = None
     try:
-        bus.publish(NeighbourState(**autopilot.neighbour_state_fields()))
+        state = NeighbourState(**autopilot.neighbour_state_fields())
+        bus.publish(state)
         for report in autopilot.drain_fault_reports():
             bus.publish_fault(FaultReport(**report))
         if bus.has_truth:        # the emulator's ground truth, for proximity sensors
@@ -59,6 +91,55 @@ def publish_own(bus, autopilot) -> None:
     except PayloadError as exc:
         bus.stats["unsendable"] = bus.stats.get("unsendable", 0) + 1
         bus.stats["last_error"] = f"publish: {exc}"
+    return state
+
+
+class Beacons:
+    """A finite neighbourhood's side of the bus loop: put our beacon in the first bus
+    period after each multiple of ``BEACON_PERIOD_S`` of swarm time (the swarm's beacons
+    come together, so Zenoh batches them) and at once when our K(t) fields change (active,
+    faulty, armed, mode); every ``RESELECT_S`` swarm s, watch the neighbourhood of the
+    planner's current l and lambda (``FORM_RANGE``, ``FORM_LAMBDA`` once the planner runs;
+    l = inf and lambda = 0: the whole swarm) around our published position."""
+
+    def __init__(self, bus, autopilot) -> None:
+        self.bus, self.autopilot = bus, autopilot
+        self.next_beacon_s = self.next_select_s = -math.inf
+        self._said = None
+        self._params, self._nbhd = None, None
+
+    def step(self, state, now: float) -> None:
+        """After publishing ``state`` (None: unsendable) at swarm time ``now``."""
+        from swarm_sitl.bus.neighbourhood import BEACON_PERIOD_S, Neighbourhood
+        if state is None:
+            return
+        said = (state.active, state.faulty, state.armed, state.mode)
+        if now >= self.next_beacon_s or said != self._said:
+            self.bus.publish_extra("beacon", state.encode())
+            self._said = said
+            self.next_beacon_s = (math.floor(now / BEACON_PERIOD_S) + 1.0) * BEACON_PERIOD_S
+        if now < self.next_select_s:
+            return
+        self.next_select_s = now + RESELECT_S
+        glue = self.autopilot.planning
+        params = glue.base_planner if glue.planner is None else glue.planner.params
+        if params is not self._params:
+            self._params, self._nbhd = params, Neighbourhood.of(params)
+        watched = watch_neighbourhood(self.bus, self._nbhd, state.position_m)
+        self.autopilot.status["bus_watched"] = None if watched is None else len(watched)
+
+
+def watch_neighbourhood(bus, nbhd, own_position) -> frozenset | None:
+    """``bus.watch`` the vehicles ``nbhd`` selects around ``own_position`` (ENU, m) from
+    the live vehicles' latest states (``nbhd`` None: the whole swarm); the watched set."""
+    if nbhd is None:
+        bus.watch(None)
+    else:
+        lost = bus.lost()
+        known = {s: (h.state.position_m[0], h.state.position_m[1], h.state.active)
+                 for s, h in bus.heard().items() if s not in lost}
+        bus.watch(nbhd.select(own_position, known, bus.watched or ()))
+    return bus.watched
 
 
 def hand_over(bus, autopilot) -> dict:
@@ -81,7 +162,8 @@ def report_network(bus, autopilot, control, fresh: dict, now: float) -> float:
     from swarm_sitl.bus.network_control import REPORT_PERIOD_S, report_payload
     control.changed = False
     oldest = autopilot.status.get("neighbour_oldest_age_s")
-    bus.publish_extra("network", report_payload(autopilot.sysid, now, control.link, len(fresh), oldest))
+    bus.publish_extra("network", report_payload(autopilot.sysid, now, control.link, len(fresh), oldest,
+                                                watched=autopilot.status.get("bus_watched")))
     return REPORT_PERIOD_S
 
 
@@ -96,7 +178,7 @@ async def _sleep_watching_losses(bus, autopilot, clock: Clock, until_t: float) -
         if delay <= 0:
             return
         await sleep_wall(clock, min(delay, LOSS_CHECK_WALL_S))
-        bus.poll()               # drain the rings often: a flood on a key cannot outrun them
+        bus.poll(members=False)  # the shared rings often: a flood on one key cannot outrun them
         now_lost = bus.lost()
         if now_lost != lost:
             lost = now_lost
@@ -108,6 +190,8 @@ def bus_stats(bus) -> dict:
     stats = bus.stats
     out = {"received": stats["received"], "malformed": stats["malformed"],
            "dropped": dict(stats["dropped"])}
+    if bus.watched is not None:       # a finite neighbourhood: full-rate states watched
+        out["watched"] = len(bus.watched)
     if bus.link is not None:          # the link model's counters, by reason
         out["link"] = dict(bus.link.stats)
     return out

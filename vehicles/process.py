@@ -48,7 +48,7 @@ from swarm_sitl.common.lifeline import stop_with_launcher
 from swarm_sitl.common.logs import add_log_level_argument, configure_logging
 from swarm_sitl.common.vehicle_api import Severity
 from swarm_sitl.mavlink.signing_options import add_signing_arguments, signing_from_args
-from vehicles.bus_link import bus_loop, bus_stats, default_bus_rate
+from vehicles.bus_link import bus_loop, bus_stats, default_bus_rate, scenario_neighbourhood
 from vehicles.proctitle import name_process
 
 TICK_DT_S = 0.01            # simulated seconds per autopilot tick (control + physics step)
@@ -160,7 +160,8 @@ def parse_config(argv: list[str] | None) -> Config:
     except (AirframeError, OSError) as exc:
         raise UsageError(f"--airframe: {exc}") from None
     if args.bus_rate is None:
-        args.bus_rate = default_bus_rate(scenario.n if scenario is not None else 1)
+        args.bus_rate = default_bus_rate(scenario.n if scenario is not None else 1,
+                                         scenario_neighbourhood(scenario, args.lockstep is not None) is not None)
     from swarm_sitl.mavlink.signing import SigningError
     try:
         args.signing = signing_from_args(args)
@@ -301,7 +302,8 @@ async def run_vehicle(cfg: Config, *, stdout=None) -> int:
             link, control, truth = radio_for(cfg.scenario, autopilot, args.seed)
             bus = await stack.enter_async_context(
                 NeighbourBus(args.swarm, args.sysid, cfg.router, clock, roster=roster,
-                             auth=args.bus_auth, link=link, truth=truth, on_control=control))
+                             auth=args.bus_auth, link=link, truth=truth, on_control=control,
+                             beacon=scenario_neighbourhood(cfg.scenario, args.lockstep is not None) is not None))
             stack.callback(lambda: cfg.stats.update(bus=bus_stats(bus)))
             if autopilot.planning.proximity is not None:
                 autopilot.planning.truth_source = bus     # NeighbourBus.truth(): ground truth

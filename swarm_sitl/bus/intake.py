@@ -2,7 +2,7 @@
 
 Shared by :class:`~swarm_sitl.bus.NeighbourBus` (each vehicle) and
 :class:`~swarm_sitl.bus.SwarmObserver` (launcher, tests, benchmarks). A sample on
-``swarm/<name>/vehicle/<sysid>/state`` (or ``.../fault``, ``.../truth``) passes, in this order; the first
+``swarm/<name>/vehicle/<sysid>/state`` (or ``.../fault``, ``.../truth``, ``.../beacon``) passes, in this order; the first
 check it fails drops that one sample and counts it under that reason:
 
 - ``bad-key``: the key is not ``swarm/<name>/vehicle/<sysid>/(state|fault)`` with a
@@ -133,9 +133,11 @@ class Intake:
         """A sysid this receiver keeps anything of (roster member, not ourselves)."""
         return sysid is not None and sysid != self.own and (self.roster is None or sysid in self.roster)
 
-    def state(self, key: str, payload: bytes, now_s: float | None) -> NeighbourState | None:
-        """The checked state of one sample, or None (dropped and counted)."""
-        return self._take(key, payload, now_s, "state", NeighbourState.decode)
+    def state(self, key: str, payload: bytes, now_s: float | None,
+              kind: str = "state") -> NeighbourState | None:
+        """The checked state of one sample, or None (dropped and counted); ``kind``
+        "beacon": a state on ``.../beacon`` (the same checks)."""
+        return self._take(key, payload, now_s, kind, NeighbourState.decode)
 
     def truth(self, key: str, payload: bytes, now_s: float | None) -> NeighbourState | None:
         """A state on the truth channel (``.../truth``: the same checks as a state)."""

@@ -10,23 +10,22 @@ Threads and the event loop:
   the loop with ``loop.call_soon_threadsafe`` (never blocks, never calls Zenoh).
 - Received states are stamped with the injected clock's swarm time (``max_age_s``); only
   the supervisor thread waits in wall time (it paces real connection attempts).
-- The session is closed in ``__aexit__`` (a callback subscriber left open hangs the
-  interpreter at exit). Never fork after opening a session.
+- The session is closed in ``__aexit__``. Never fork after opening a session.
 
 What a vehicle accepts and keeps, bounded whatever arrives (docs/architecture.md, "What
 the bus accepts"): each sample is checked by :mod:`swarm_sitl.bus.intake`; a failure drops
-it, counted by reason in ``stats["dropped"]``, logged (rate-limited) with its key. With a
-roster (the scenario's vehicles) it subscribes to each member's state key with a ring of
-its own (``intake.source_ring``: the router never forwards other sysids, a flood on one key
-cannot push the others out); without one it keeps at most ``MAX_SOURCES`` sysids. Fault
-reports come through a ring (``FAULT_RING``); liveliness events reach the loop only for
-admitted sysids, at most ``LIVELINESS_BACKLOG`` pending.
+it, counted by reason in ``stats["dropped"]``, logged (rate-limited) with its key. Which
+state keys it subscribes to: :mod:`swarm_sitl.bus.subscriptions`; without a roster it
+keeps at most ``MAX_SOURCES`` sysids. Fault reports come through a ring (``FAULT_RING``);
+liveliness events reach the loop only for admitted sysids, at most ``LIVELINESS_BACKLOG``.
 
-Scaling beyond ~50 vehicles: each vehicle hears every other's state, n^2 deliveries through
-the router. The planner only needs the lambda nearest within range (eq. 3.6), so a large
-swarm should call :meth:`NeighbourBus.watch` with a neighbourhood (e.g. the sysids of the
-surrounding spatial cells); the bus then subscribes to those keys only. Liveliness stays
-swarm-wide: one event per join/loss, not a stream.
+Scaling: with the complete graph each vehicle hears every other's state, n^2 deliveries
+through the router. With ``beacon=True`` (a finite neighbourhood, eq. 3.6:
+:mod:`swarm_sitl.bus.neighbourhood`) a vehicle also puts a beacon (its state, once per
+swarm second) and hears every beacon; :meth:`NeighbourBus.watch` then subscribes to the
+full-rate state keys of the neighbourhood only (:mod:`swarm_sitl.bus.subscriptions`), and
+a beacon of a watched vehicle is skipped before decoding. Liveliness stays swarm-wide: one
+event per join/loss, not a stream.
 """
 from __future__ import annotations
 
@@ -39,20 +38,21 @@ from typing import Callable, Iterable
 import zenoh
 
 from swarm_sitl.common.clock import Clock, wall_now
-from .config import (alive_key, check_endpoint, check_swarm_name, control_key, fault_key, state_key,
+from .config import (alive_key, check_endpoint, check_swarm_name, fault_key, state_key,
                      vehicle_key)
 from .credentials import ClientAuth
-from .intake import MAX_SOURCES, Intake, alive_sysid, source_ring
-from .session import RETRY_INITIAL_S, RETRY_MAX_S, SupervisedSession, undeclare_quietly
+from .intake import MAX_SOURCES, Intake, alive_sysid, sample_sysid
+from .neighbourhood import BEACON_PERIOD_S
+from .session import RETRY_INITIAL_S, RETRY_MAX_S, SupervisedSession
+from .subscriptions import BEACON_RING, StateSubscriptions, declare_extra_subscribers
 from .link_layer import LinkLayer
 from .payload import FaultReport, NeighbourState
-from .truth import TRUTH_RING, TruthTable
+from .truth import TruthTable
 
 log = logging.getLogger(__name__)
 
 RING_SIZE = 256          # states buffered between two ticks without a roster (latest kept)
 FAULT_RING = 64         # fault reports buffered between two drains
-CONTROL_RING = 4        # network control messages buffered between two drains (latest win)
 LIVELINESS_BACKLOG = 1024  # liveliness events waiting for the loop; beyond: dropped, counted
 MAX_AGE_S = 2.0          # swarm seconds after which a neighbour's last state is not "fresh"
 
@@ -75,7 +75,8 @@ class _Declared:
     token: zenoh.LivelinessToken
     alive_subscriber: zenoh.Subscriber
     fault_subscriber: zenoh.Subscriber      # a RingChannel of FAULT_RING
-    state_subscribers: list
+    state_subscribers: dict                 # sysid (None: wildcard) -> (subscriber, ring)
+    beacon_subscriber: zenoh.Subscriber | None
     extra_publishers: dict                  # "truth", "network" -> zenoh.Publisher
     extra_subscribers: list                 # (subscriber, accept, most) of truth and control
 
@@ -93,6 +94,8 @@ class NeighbourBus(SupervisedSession):
     the truth channel (:mod:`swarm_sitl.bus.truth`; for the proximity sensor).
     ``on_control``: called with each payload on the network control key (the vehicle's
     :class:`~swarm_sitl.bus.network_control.ControlReceiver`); None: not subscribed.
+    ``beacon``: put and hear beacons, and watch nobody's full-rate state until
+    :meth:`watch` names the neighbourhood (a finite neighbourhood, eq. 3.6).
     """
 
     def __init__(self, swarm: str, sysid: int, router: str | None, clock: Clock, *,
@@ -100,7 +103,8 @@ class NeighbourBus(SupervisedSession):
                  lease_ms: int | None = None, retry_initial_s: float = RETRY_INITIAL_S,
                  retry_max_s: float = RETRY_MAX_S, roster: Iterable[int] | None = None,
                  auth: ClientAuth | None = None, link: LinkLayer | None = None,
-                 truth: bool = False, on_control: Callable[[bytes], None] | None = None) -> None:
+                 truth: bool = False, on_control: Callable[[bytes], None] | None = None,
+                 beacon: bool = False) -> None:
         self.swarm = check_swarm_name(swarm)
         if isinstance(sysid, bool) or not isinstance(sysid, int) or sysid < 1:
             raise ValueError(f"sysid must be an integer >= 1, got {sysid!r}")
@@ -113,7 +117,6 @@ class NeighbourBus(SupervisedSession):
         self._init_session(dict(connect=(self.router,), auth=auth, **extra) if self.router else None,
                            (float(retry_initial_s), float(retry_max_s)))
         self._loop: asyncio.AbstractEventLoop | None = None
-        self._watched: frozenset[int] | None = None      # None = all-to-all
         self._heard: dict[int, Heard] = {}
         self._alive: set[int] = set()
         self._lost: set[int] = set()
@@ -131,6 +134,9 @@ class NeighbourBus(SupervisedSession):
         self._truth = TruthTable(self._intake, self._max_age_s) if truth else None
         self.has_truth = truth            # publishes and hears the truth channel
         self._on_control = on_control
+        self._subs = StateSubscriptions(self.swarm, self._intake, self._ring_size, self._lock,
+                                        beacon=beacon)
+        self.has_beacon = bool(beacon)
 
     # -- lifecycle -------------------------------------------------------------------------
     async def __aenter__(self) -> "NeighbourBus":
@@ -163,7 +169,12 @@ class NeighbourBus(SupervisedSession):
         now = self._clock.now()
         lost = self.lost()
         return {sid: h.state for sid, h in self._heard.items()
-                if sid not in lost and now - h.received_s <= self._max_age_s}
+                if sid not in lost and now - h.received_s <= self._max_age_s + self._slack(sid)}
+
+    def _slack(self, sysid: int) -> float:
+        """Extra freshness (swarm s) of a vehicle known by its beacons only (not watched)."""
+        watched = self._subs.watched
+        return 0.0 if watched is None or sysid in watched else BEACON_PERIOD_S
 
     def truth(self) -> dict[int, tuple[float, float, float, float]]:
         """The emulator's ground truth, not a radio: sysid -> (x, y, z, time_s) of every
@@ -189,7 +200,8 @@ class NeighbourBus(SupervisedSession):
         if link is None or link.bypass:
             return set(self._lost)
         now = self._clock.now()
-        return self._lost | link.silent({s: h.received_s for s, h in self._heard.items()}, now)
+        return self._lost | link.silent({s: h.received_s + self._slack(s)
+                                         for s, h in self._heard.items()}, now)
 
     def alive(self) -> set[int]:
         """Vehicles whose liveliness token is present (ourselves excluded)."""
@@ -202,39 +214,42 @@ class NeighbourBus(SupervisedSession):
         return out
 
     def watch(self, sysids: Iterable[int] | None) -> None:
-        """Subscribe to the states of these sysids only (None = the whole swarm).
-
-        The hook for swarms beyond ~50 vehicles: pass the neighbourhood the planner needs.
-        """
-        watched = None if sysids is None else frozenset(s for s in map(int, sysids)
-                                                        if self._intake.admits(s))
-        with self._lock:
-            if watched == self._watched:
-                return
-            self._watched = watched
-            declared = self._declared
-            if declared is not None:
-                for sub in declared.state_subscribers:
-                    undeclare_quietly(sub)
-                declared.state_subscribers = self._declare_state_subscribers(declared.session)
-        if watched is not None:
-            for sid in set(self._heard) - watched:
+        """Subscribe to the full-rate states of these sysids only (None = the whole swarm);
+        only the keys that changed are re-subscribed. Without beacons an unwatched
+        vehicle's last state is forgotten; with them its beacons keep it known."""
+        declared = self._declared
+        subs = self._subs
+        if not subs.watch(sysids, None if declared is None else declared.state_subscribers,
+                          None if declared is None else declared.session):
+            return
+        if subs.watched is not None and not subs.beacon:
+            for sid in set(self._heard) - subs.watched:
                 del self._heard[sid]
 
-    def poll(self) -> int:
-        """Drain the state and fault rings without blocking; returns the samples taken.
+    @property
+    def watched(self) -> frozenset[int] | None:
+        """The sysids whose full-rate states we subscribe to (None: every one)."""
+        return self._subs.watched
+
+    def poll(self, members: bool = True) -> int:
+        """Drain the rings without blocking; returns the samples taken. ``members`` False:
+        only the shared rings (faults, beacons, a wildcard's states, truth, control), not
+        each watched member's own state ring (the bus loop drains those twice a period).
 
         At most one ring's worth per subscriber (``source_ring`` per roster member), so the
         work of one drain is bounded per source whatever arrives."""
         declared = self._declared
         if declared is None:
             return 0
-        taken = 0
         now = self._clock.now()
-        ring = self._ring_size if self._wildcard() else self._source_ring()
-        for sub, accept, most in [*((s, self._accept, ring) for s in declared.state_subscribers),
-                                  (declared.fault_subscriber, self._on_fault, FAULT_RING),
-                                  *declared.extra_subscribers]:
+        rings = [(declared.fault_subscriber, self._on_fault, FAULT_RING), *declared.extra_subscribers]
+        if declared.beacon_subscriber is not None:
+            rings.append((declared.beacon_subscriber, self._accept_beacon, BEACON_RING))
+        accept = self._accept
+        rings.extend((sub, accept, ring) for sysid, (sub, ring) in declared.state_subscribers.items()
+                     if members or sysid is None)
+        taken = 0
+        for sub, accept, most in rings:
             for _ in range(most):
                 try:
                     sample = sub.try_recv()
@@ -255,15 +270,17 @@ class NeighbourBus(SupervisedSession):
         return taken
 
     # -- internals -------------------------------------------------------------------------
-    def _wildcard(self) -> bool:
-        return self._watched is None and self._intake.roster is None
+    def _accept_beacon(self, key: str, payload: bytes, now: float) -> None:
+        """One beacon: skipped undecoded for a watched sysid (its states come at full
+        rate), otherwise checked like a state (intake, kind "beacon") and kept."""
+        watched = self._subs.watched
+        if watched is None or sample_sysid(key, self.swarm, "beacon") in watched:
+            return
+        self._accept(key, payload, now, "beacon")
 
-    def _source_ring(self) -> int:
-        return source_ring(len(self._intake.roster if self._watched is None else self._watched))
-
-    def _accept(self, key: str, payload: bytes, now: float) -> None:
+    def _accept(self, key: str, payload: bytes, now: float, kind: str = "state") -> None:
         """One state sample, on the loop: checked (intake), then ordered and bounded."""
-        state = self._intake.state(key, payload, now)
+        state = self._intake.state(key, payload, now, kind)
         if state is None:
             return
         link = self.link
@@ -342,18 +359,9 @@ class NeighbourBus(SupervisedSession):
         except Exception as exc:
             log.debug("liveliness sample: %s", exc)
 
-    def _declare_state_subscribers(self, session: zenoh.Session) -> list:
-        if self._wildcard():
-            return [session.declare_subscriber(state_key(self.swarm),
-                                               zenoh.handlers.RingChannel(self._ring_size))]
-        members = self._intake.roster if self._watched is None else self._watched
-        return [session.declare_subscriber(state_key(self.swarm, s),
-                                           zenoh.handlers.RingChannel(self._source_ring()))
-                for s in sorted(members)]
-
     def _declare(self, session: zenoh.Session) -> _Declared:
         with self._lock:
-            state_subscribers = self._declare_state_subscribers(session)
+            state_subscribers = self._subs.declare(session)
         return _Declared(
             session=session,
             # Not express: Zenoh may batch (a put costs ~11 us CPU instead of ~40 us with
@@ -368,26 +376,14 @@ class NeighbourBus(SupervisedSession):
             fault_subscriber=session.declare_subscriber(
                 fault_key(self.swarm), zenoh.handlers.RingChannel(FAULT_RING)),
             state_subscribers=state_subscribers,
+            beacon_subscriber=self._subs.declare_beacon(session),
             extra_publishers={channel: session.declare_publisher(
                 vehicle_key(self.swarm, self.sysid, channel),
                 congestion_control=zenoh.CongestionControl.DROP) for channel, wanted in
-                (("truth", self._truth is not None), ("network", self._on_control is not None))
+                (("truth", self._truth is not None), ("network", self._on_control is not None),
+                 ("beacon", self._subs.beacon))
                 if wanted},
-            extra_subscribers=_declare_extra_subscribers(session, self.swarm, self._truth,
+            extra_subscribers=declare_extra_subscribers(session, self.swarm, self._truth,
                                                          self._on_control),
         )
 
-
-def _declare_extra_subscribers(session: zenoh.Session, swarm: str, truth: TruthTable | None,
-                               on_control: Callable[[bytes], None] | None) -> list:
-    """(subscriber, accept, most) of the truth channel and the network control, if wanted."""
-    out = []
-    if truth is not None:
-        out.append((session.declare_subscriber(vehicle_key(swarm, "*", "truth"),
-                                               zenoh.handlers.RingChannel(TRUTH_RING)),
-                    truth.take, TRUTH_RING))
-    if on_control is not None:
-        out.append((session.declare_subscriber(control_key(swarm),
-                                               zenoh.handlers.RingChannel(CONTROL_RING)),
-                    lambda key, payload, now: on_control(payload), CONTROL_RING))
-    return out

@@ -146,15 +146,16 @@ class ControlReceiver:
 
 
 def report_payload(sysid: int, time_s: float, link: LinkLayer, neighbours: int,
-                   oldest_age_s: float | None) -> bytes:
-    """What a vehicle puts on ``vehicle/<sysid>/network`` (JSON; see the module doc)."""
+                   oldest_age_s: float | None, watched: int | None = None) -> bytes:
+    """What a vehicle puts on ``vehicle/<sysid>/network`` (JSON; see the module doc);
+    ``watched``: how many full-rate states it subscribes to (None: the whole swarm)."""
     snap = link.model.snapshot(time_s)
     snap.pop("seed", None)
     return msgspec.json.encode({
         "version": CONTROL_VERSION, "sysid": sysid, "time_s": round(time_s, 3),
         "seq": link.version, **snap, "neighbours": neighbours,
         "oldest_age_s": None if oldest_age_s is None else round(oldest_age_s, 3),
-        "link": dict(link.stats)})
+        "link": dict(link.stats), "watched": watched})
 
 
 class Report(msgspec.Struct):
@@ -170,6 +171,7 @@ class Report(msgspec.Struct):
     oldest_age_s: Optional[float]
     scheduled: list[dict] = []
     link: dict[str, int] = {}
+    watched: Optional[Annotated[int, msgspec.Meta(ge=0, le=255)]] = None
 
     def params(self) -> LinkParams:
         """The base link (ValueError naming the parameter when out of range)."""
