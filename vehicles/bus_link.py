@@ -8,9 +8,12 @@ applied, its neighbour count and the age of its oldest neighbour state (also in
 ``autopilot.status`` as ``neighbour_oldest_age_s``, streamed over MAVLink).
 
 With a finite neighbourhood (eq. 3.6; :mod:`swarm_sitl.bus.neighbourhood`) it also puts a
-beacon once per swarm second and, each bus period, watches the neighbourhood's full-rate
-states only (the watched count is ``bus_watched`` in ``autopilot.status`` and ``watched``
+beacon every 2 swarm s (and on a K(t) change) and, every ``RESELECT_S``, watches the
+neighbourhood's full-rate states only (the watched count is ``bus_watched`` in ``autopilot.status`` and ``watched``
 in the network report); the bus rate is then 10 Hz whatever the swarm's size.
+
+Every vehicle publishes on the swarm clock's grid of bus periods and hands over half a
+period later (:func:`aligned`): the router then batches a period's states.
 
 Times: ``clock`` is the swarm clock (:class:`~swarm_sitl.common.clock.Clock`); rates are
 per swarm second, with wall-time floors so a fast swarm does not flood the bus.
