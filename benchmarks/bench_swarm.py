@@ -280,7 +280,7 @@ def bench_scale(sizes: list[int], seconds: float, bus_auth: str = "usrpwd",
         advanced = sum(last[s] - first[s] for s in last) / max(len(last), 1)
         cpu_per_sim_s = sum(cpu1[p] - cpu0[p] for p in pids[:-1]) / n / advanced if advanced > 0 else math.nan
         router_cpu = (cpu1[pids[-1]] - cpu0[pids[-1]]) / (wall1 - wall0)
-        watched = [s["bus"]["watched"] for s in stats if "watched" in s.get("bus", {})]
+        watched = [s["bus"]["watched_mean"] for s in stats if s.get("bus", {}).get("watched_mean") is not None]
         rows.append({"vehicles": n, "bus_auth": mode, "network": network, "stats_from": len(stats), "ready_after_s": up["ready_after_s"],
                      "neighbourhood_range": neighbourhood_range if math.isfinite(neighbourhood_range) else None,
                      "lambda_nearest": lambda_nearest,

@@ -10,7 +10,7 @@ applied, its neighbour count and the age of its oldest neighbour state (also in
 With a finite neighbourhood (eq. 3.6; :mod:`swarm_sitl.bus.neighbourhood`) it also puts a
 beacon every 2 swarm s (and on a K(t) change) and, every ``RESELECT_S``, watches the
 neighbourhood's full-rate states only (the watched count is ``bus_watched`` in ``autopilot.status`` and ``watched``
-in the network report); the bus rate is then 10 Hz whatever the swarm's size.
+in the network report); the bus rate is then 10 Hz up to 50 vehicles, 500 / n above.
 
 Every vehicle publishes on the swarm clock's grid of bus periods and hands over half a
 period later (:func:`aligned`): the router then batches a period's states.
@@ -27,6 +27,7 @@ from swarm_sitl.common.clock import Clock, sleep_wall
 BUS_RATE_HZ = 10.0          # bus publications per swarm second (--bus-rate) ...
 BUS_DELIVERIES_PER_S = 200.0  # ... default: at most n * rate = 200 states/s to decode ...
 BUS_MIN_RATE_HZ = 2.0       # ... but at least 2 Hz
+BUS_HANDOVERS_PER_S = 500.0   # with a finite neighbourhood: at most n * rate = 500 states/s handed over
 BUS_MIN_WALL_PERIOD_S = 0.05  # ... but at most 20 per wall second
 BUS_MAX_PERIOD_S = 0.5      # and at least 2 per swarm second (freshness is 2 swarm s)
 LOSS_CHECK_WALL_S = 0.04    # wall seconds between liveliness checks within a bus period
@@ -34,11 +35,13 @@ RESELECT_S = 0.5            # swarm s between two choices of the watched neighbo
 
 
 def default_bus_rate(n_vehicles: int, neighbourhood: bool = False) -> float:
-    """10 Hz, or fewer so that one vehicle decodes at most ~200 states/s (~7 ms CPU); with
-    a finite ``neighbourhood`` 10 Hz (it decodes its neighbours' states and the beacons)."""
-    if neighbourhood:
-        return BUS_RATE_HZ
-    return max(BUS_MIN_RATE_HZ, min(BUS_RATE_HZ, BUS_DELIVERIES_PER_S / max(n_vehicles, 1)))
+    """10 Hz, or fewer so that one vehicle decodes at most ~200 states/s (~7 ms CPU). With
+    a finite ``neighbourhood`` it decodes only its watched neighbours' states and the
+    beacons, but still hands the autopilot every known vehicle's state each period (the
+    planner's table, per swarm): 10 Hz, or fewer so that is at most ~500 states/s (5 Hz at
+    100 vehicles: about the CPU of the complete graph's 2 Hz, benchmarks/bench_bus_cost.py)."""
+    budget = BUS_HANDOVERS_PER_S if neighbourhood else BUS_DELIVERIES_PER_S
+    return max(BUS_MIN_RATE_HZ, min(BUS_RATE_HZ, budget / max(n_vehicles, 1)))
 
 
 def scenario_neighbourhood(scenario, lockstep: bool = False):
@@ -130,6 +133,10 @@ class Beacons:
             self._params, self._nbhd = params, Neighbourhood.of(params)
         watched = watch_neighbourhood(self.bus, self._nbhd, state.position_m)
         self.autopilot.status["bus_watched"] = None if watched is None else len(watched)
+        if watched is not None:           # for the exit line: the mean over the flight
+            stats = self.bus.stats
+            stats["watch_choices"] = stats.get("watch_choices", 0) + 1
+            stats["watched_total"] = stats.get("watched_total", 0) + len(watched)
 
 
 def watch_neighbourhood(bus, nbhd, own_position) -> frozenset | None:
@@ -194,7 +201,9 @@ def bus_stats(bus) -> dict:
     out = {"received": stats["received"], "malformed": stats["malformed"],
            "dropped": dict(stats["dropped"])}
     if bus.watched is not None:       # a finite neighbourhood: full-rate states watched
-        out["watched"] = len(bus.watched)
+        out["watched"] = len(bus.watched)          # at exit (others stopping: fewer)
+        choices = stats.get("watch_choices", 0)
+        out["watched_mean"] = round(stats.get("watched_total", 0) / choices, 2) if choices else None
     if bus.link is not None:          # the link model's counters, by reason
         out["link"] = dict(bus.link.stats)
     return out

@@ -21,8 +21,8 @@ liveliness events reach the loop only for admitted sysids, at most ``LIVELINESS_
 
 Scaling: with the complete graph each vehicle hears every other's state, n^2 deliveries
 through the router. With ``beacon=True`` (a finite neighbourhood, eq. 3.6:
-:mod:`swarm_sitl.bus.neighbourhood`) a vehicle also puts a beacon (its state, once per
-swarm second) and hears every beacon; :meth:`NeighbourBus.watch` then subscribes to the
+:mod:`swarm_sitl.bus.neighbourhood`) a vehicle also puts a beacon (its state, every
+``BEACON_PERIOD_S`` and on a K(t) change) and hears every beacon; :meth:`NeighbourBus.watch` then subscribes to the
 full-rate state keys of the neighbourhood only (:mod:`swarm_sitl.bus.subscriptions`), and
 a beacon of a watched vehicle is skipped before decoding. Liveliness stays swarm-wide: one
 event per join/loss, not a stream.
@@ -242,12 +242,12 @@ class NeighbourBus(SupervisedSession):
         if declared is None:
             return 0
         now = self._clock.now()
-        rings = [(declared.fault_subscriber, self._on_fault, FAULT_RING), *declared.extra_subscribers]
+        accept = self._accept
+        rings = [(sub, accept, ring) for sysid, (sub, ring) in declared.state_subscribers.items()
+                 if members or sysid is None]
         if declared.beacon_subscriber is not None:
             rings.append((declared.beacon_subscriber, self._accept_beacon, BEACON_RING))
-        accept = self._accept
-        rings.extend((sub, accept, ring) for sysid, (sub, ring) in declared.state_subscribers.items()
-                     if members or sysid is None)
+        rings += [(declared.fault_subscriber, self._on_fault, FAULT_RING), *declared.extra_subscribers]
         taken = 0
         for sub, accept, most in rings:
             for _ in range(most):

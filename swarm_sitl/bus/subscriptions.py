@@ -63,17 +63,20 @@ class StateSubscriptions:
                                           zenoh.handlers.RingChannel(BEACON_RING))
 
     def watch(self, sysids, subscribers: dict | None, session) -> bool:
-        """Take a new watched set (None: every member); re-subscribe only what changed in
-        ``subscribers`` (the open session's, updated in place). Returns whether it changed."""
+        """Take a new watched set (None: every member) and bring ``subscribers`` (the open
+        session's, updated in place) to it, declaring and undeclaring only the keys that
+        differ (also after a session opened with an older set). Returns whether anything
+        changed."""
         watched = None if sysids is None else frozenset(
             s for s in map(int, sysids) if self.intake.admits(s))
         with self._lock:
-            if watched == self.watched:
-                return False
+            changed = watched != self.watched
             self.watched = watched
             if subscribers is None or session is None:
-                return True
+                return changed
             wanted = {None} if self.wildcard() else set(self.members())
+            if wanted == subscribers.keys():
+                return changed
             for sysid in set(subscribers) - wanted:
                 undeclare_quietly(subscribers.pop(sysid)[0])
             added = sorted(wanted - set(subscribers))

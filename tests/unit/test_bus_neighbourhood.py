@@ -57,7 +57,8 @@ def test_lambda_nearest_sets_the_radius_and_inactive_vehicles_count_as_obstacles
 
 
 def test_default_bus_rate_and_the_swarm_clock_grid():
-    assert default_bus_rate(100) == 2.0 and default_bus_rate(100, neighbourhood=True) == 10.0
+    assert default_bus_rate(100) == 2.0 and default_bus_rate(100, neighbourhood=True) == 5.0
+    assert default_bus_rate(50, neighbourhood=True) == 10.0 and default_bus_rate(400, True) == 2.0
     assert default_bus_rate(6) == 10.0
     assert aligned(12.34, 0.5) == 12.5 and aligned(12.5, 0.5) == 13.0 and aligned(-0.3, 0.5) == 0.0
 
