@@ -161,6 +161,13 @@ def hand_over(bus, autopilot) -> dict:
     autopilot.update_neighbours(fresh, sorted(bus.lost()))
     autopilot.receive_fault_reports(bus.faults())
     autopilot.status["bus_connected"] = bus.connected
+    duplicates = bus.stats["dropped"].get("duplicate-sysid", 0)
+    if duplicates and not autopilot.status.get("bus_duplicate_sysid"):
+        from swarm_sitl.common.vehicle_api import Severity
+        autopilot.event(Severity.CRITICAL, f"bus: another process publishes as vehicle "
+                                           f"{autopilot.sysid} (duplicate sysid)")
+    if duplicates:
+        autopilot.status["bus_duplicate_sysid"] = duplicates
     oldest = max((autopilot.time_s - s.time_s for s in fresh.values()), default=None)
     autopilot.status["neighbour_oldest_age_s"] = None if oldest is None else round(oldest, 3)
     return fresh

@@ -384,6 +384,6 @@ class NeighbourBus(SupervisedSession):
                  ("beacon", self._subs.beacon))
                 if wanted},
             extra_subscribers=declare_extra_subscribers(session, self.swarm, self._truth,
-                                                         self._on_control),
+                                                         self._on_control, self._intake),
         )
 

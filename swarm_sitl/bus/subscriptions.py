@@ -25,6 +25,7 @@ from .truth import TRUTH_RING, TruthTable
 
 BEACON_RING = RING_BUDGET    # beacons buffered between two drains, the whole swarm's
 CONTROL_RING = 4             # network control messages buffered between two drains (latest win)
+DUPLICATE_RING = 4           # states on our own key from another process, between two drains
 
 
 class StateSubscriptions:
@@ -96,9 +97,21 @@ class StateSubscriptions:
 
 
 def declare_extra_subscribers(session: zenoh.Session, swarm: str, truth: TruthTable | None,
-                               on_control: Callable[[bytes], None] | None) -> list:
-    """(subscriber, accept, most) of the truth channel and the network control, if wanted."""
+                               on_control: Callable[[bytes], None] | None,
+                               intake: Intake | None = None) -> list:
+    """(subscriber, accept, most) of the truth channel and the network control, if wanted,
+    and, with the owner's ``intake`` (a vehicle), of its OWN state key from other sessions
+    only: a state there means another process publishes as this vehicle (two hosts' slices
+    overlapping, a second vehicle started with the same sysid, a forger on an open bus); each
+    is dropped and counted as ``duplicate-sysid`` (logged, rate-limited, as a warning)."""
     out = []
+    if intake is not None and intake.own is not None:
+        own = state_key(swarm, intake.own)
+        out.append((session.declare_subscriber(own, zenoh.handlers.RingChannel(DUPLICATE_RING),
+                                               allowed_origin=zenoh.Locality.REMOTE),
+                    lambda key, payload, now: intake.drop(
+                        "duplicate-sysid", key, f"another process publishes as vehicle {intake.own}"),
+                    DUPLICATE_RING))
     if truth is not None:
         out.append((session.declare_subscriber(vehicle_key(swarm, "*", "truth"),
                                                zenoh.handlers.RingChannel(TRUTH_RING)),

@@ -143,3 +143,35 @@ def test_the_network_report_carries_the_watched_count_and_old_readers_ignore_it(
     assert msgspec.convert(raw, Report).watched is None
     with pytest.raises(msgspec.ValidationError):
         msgspec.convert({**raw, "watched": -1}, Report)
+
+
+def test_a_state_on_our_own_key_from_another_process_is_a_duplicate_sysid():
+    import zenoh
+    from swarm_sitl.bus.subscriptions import declare_extra_subscribers
+    from tests.integration.conftest import free_tcp_port
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    router = zenoh.open(session_config("router", listen=(endpoint,)))
+    try:
+        stats: dict = {}
+        intake = Intake(SWARM, "vehicle 1", stats, wall=time.monotonic, own=1, roster=range(1, 7))
+        [(sub, accept, most)] = declare_extra_subscribers(router, SWARM, None, None, intake)
+        router.put(state_key(SWARM, 1), state(1, 1.0).encode())          # our own: not seen
+        time.sleep(0.05)
+        assert sub.try_recv() is None
+        other = zenoh.open(session_config("client", connect=(endpoint,)))
+        try:
+            got = None
+            for _ in range(200):
+                other.put(state_key(SWARM, 1), state(1, 1.0).encode())
+                got = sub.try_recv()
+                if got is not None:
+                    break
+                time.sleep(0.01)
+            assert got is not None
+            accept(str(got.key_expr), got.payload.to_bytes(), 1.0)
+        finally:
+            other.close()
+        assert stats["dropped"] == {"duplicate-sysid": 1}
+        assert "another process publishes as vehicle 1" in stats["last_error"]
+    finally:
+        router.close()
