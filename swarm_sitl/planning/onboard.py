@@ -53,16 +53,27 @@ class NeighbourTable:
 
     def __init__(self) -> None:
         self._records: dict[int, NeighbourRecord] = {}
+        self._sources: dict[int, Any] = {}     # sysid -> the state object its record was made of
 
     def update(self, fresh: Mapping[int, Any], lost: Iterable[int] = ()) -> None:
+        """Records from the fresh states (sysid -> state), the rest marked stale, and the
+        stale ones whose token is gone marked lost. A state object handed in again (the
+        bus heard nothing newer) keeps its record: at 100 vehicles and 10 Hz this is ~1000
+        states a second, most of them unchanged between two bus periods."""
         lost = set(lost)
         for rec in self._records.values():
             rec.fresh = False
         for sysid, state in fresh.items():
-            self._records[int(sysid)] = NeighbourRecord(
-                sysid=int(sysid), position=np.asarray(state.position_m, dtype=float),
+            sid = int(sysid)
+            rec = self._records.get(sid)
+            if rec is not None and self._sources.get(sid) is state:
+                rec.fresh, rec.lost = True, False
+                continue
+            self._records[sid] = NeighbourRecord(
+                sysid=sid, position=np.asarray(state.position_m, dtype=float),
                 active=bool(state.active), faulty=bool(state.faulty), fresh=True,
                 time_s=getattr(state, "time_s", None))
+            self._sources[sid] = state
         for sysid in lost:
             rec = self._records.get(int(sysid))
             if rec is not None and not rec.fresh:
