@@ -293,7 +293,8 @@ class MavlinkEndpoint:
             await sleep_wall(self.clock, delay)
 
     def _stream_once(self, now: float) -> None:
-        missions.poll(self, now)
+        snap = self.snapshot()          # one per stream tick: the mission poll's and every stream's
+        missions.poll(self, now, snap)
         frames: list[bytes] = []
         due = self.schedule.due(now)
         if self._commanded:
@@ -301,12 +302,10 @@ class MavlinkEndpoint:
             # MAX_EVENT_WAIT_S), not at the next 1 Hz heartbeat
             self._commanded = False
             hb = self.dialect.MAVLINK_MSG_ID_HEARTBEAT
-            snap = self.snapshot()
             if (snap is not None and hb not in due and self.schedule.interval_s(hb) is not None
                     and (snap.mode, snap.armed) != self._last_heartbeat_state):
                 due.append(hb)
         if due:
-            snap = self.snapshot()
             if snap is not None:
                 if self.dialect.MAVLINK_MSG_ID_HEARTBEAT in due:
                     self._last_heartbeat_state = (snap.mode, snap.armed)

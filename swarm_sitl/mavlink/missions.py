@@ -193,9 +193,10 @@ def _finish(ctx: EndpointContext, sender: Sender, kind: PlanType, outcome: Outco
         _ack(ctx, sender, d.MAV_MISSION_NO_SPACE if no_space else d.MAV_MISSION_INVALID, kind, outcome.reason)
 
 
-def poll(ctx: EndpointContext, now: float) -> None:
+def poll(ctx: EndpointContext, now: float, snap=None) -> None:
     """Called by the endpoint every stream tick: upload retries and timeouts, and
-    MISSION_ITEM_REACHED / MISSION_CURRENT when the vehicle's mission moved on."""
+    MISSION_ITEM_REACHED / MISSION_CURRENT when the vehicle's mission moved on; ``snap``:
+    the tick's snapshot (None: take one)."""
     link = _link(ctx)
     up = link.upload
     if up is not None and now - up.requested_at >= RETRY_S:
@@ -209,7 +210,8 @@ def poll(ctx: EndpointContext, now: float) -> None:
             _request_next(ctx, up)
     if _plans(ctx) is None:
         return
-    snap = ctx.snapshot()
+    if snap is None:
+        snap = ctx.snapshot()
     status = getattr(snap, "mission", None)
     if status is None:
         return

@@ -235,35 +235,41 @@ class Autopilot:
         return LandedState.IN_AIR if self.in_air else LandedState.ON_GROUND
 
     def snapshot(self) -> VehicleSnapshot:
+        """The vehicle's state for streams, the flight log and tests (built in one pass:
+        the MAVLink endpoint takes one per stream tick)."""
         s, v = self.vehicle.estimate(), self.vehicle
         p = self.planning.planner
-        latencies = self.faults.latencies
+        faults = self.faults
+        fdi = faults.fdi
+        isolated = fdi.failed_motors
+        latencies = faults.latencies
         reported = self.failsafes.snapshot_extra()
         heading = reported["heading_rad"]
         remaining = reported["battery"]["remaining"] if reported["battery"] else math.nan
+        euler = s.euler
         return VehicleSnapshot(
             sysid=self.sysid, time_s=self._t, mode=self.mode, armed=self.armed,
             landed=self.landed_state(),
-            position_m=tuple(float(x) for x in s.position),
-            velocity_mps=tuple(float(x) for x in s.velocity),
-            attitude_rad=(float(s.euler[0]), float(s.euler[1]),
-                          float(s.euler[2]) if heading is None else float(heading)),
+            position_m=tuple(map(float, s.position)),
+            velocity_mps=tuple(map(float, s.velocity)),
+            attitude_rad=(float(euler[0]), float(euler[1]),
+                          float(euler[2]) if heading is None else float(heading)),
             body_rates_radps=self.failsafes.reported_rates(s.body_rates),
-            position_target_m=tuple(float(x) for x in self.guidance.position) if self.armed else None,
-            motor_outputs=tuple(float(x) for x in v.motor_outputs),
-            motor_speeds_radps=tuple(float(x) for x in s.motor_speeds),
-            motor_failed=self.motor_failed,
-            motor_thrust_factor=self.thrust_factors,
+            position_target_m=tuple(map(float, self.guidance.position)) if self.armed else None,
+            motor_outputs=tuple(map(float, v.motor_outputs)),
+            motor_speeds_radps=tuple(map(float, s.motor_speeds)),
+            motor_failed=tuple(m in isolated for m in range(1, MOTORS + 1)),
+            motor_thrust_factor=tuple(map(float, v.motor_thrust_factors)),
             yaw_controllable=bool(v.yaw_controllable),
             neighbours=len(self.neighbours),
-            home_m=tuple(float(x) for x in self.home),
+            home_m=tuple(map(float, self.home)),
             mission=self.modes.mission.status(), battery_remaining=remaining,
-            extra={"active": self.active, "in_formation": self.in_formation, "faulty": self.faulty,
-                   "isolated_motors": self.isolated_motors,
-                   "detection_latency_s": tuple(latencies.get(m) for m in self.isolated_motors),
-                   "fdi_cpu_s": round(self.fdi.cpu_s, 4), "terminated": self.terminated,
-                   "imu": self.fdi.last_sample,
-                   "descending_on_failure": self.descending_on_failure,
+            extra={"active": self.active, "in_formation": self.in_formation, "faulty": faults.faulty,
+                   "isolated_motors": isolated,
+                   "detection_latency_s": tuple(latencies.get(m) for m in isolated),
+                   "fdi_cpu_s": round(fdi.cpu_s, 4), "terminated": faults.terminated,
+                   "imu": fdi.last_sample,
+                   "descending_on_failure": faults.descending_on_failure,
                    "formation_cost": None if p is None else p.last_cost,
                    "planner_steps": 0 if p is None else p.steps, **reported, **self._truth_extra(), **self.status},
         )

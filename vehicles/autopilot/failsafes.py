@@ -62,6 +62,7 @@ class Failsafes:
         self._readings: dict[FailureUnit, object] = {}
         self._gcs_heard_at: float | None = None
         self.link_lost = False
+        self._levels: tuple | None = None   # ((level, threshold), ...): read again on a parameter change
         ap.params.subscribe(self._on_param)
 
     # ----------------------------------------------------------------- commands
@@ -114,9 +115,12 @@ class Failsafes:
         self.declared.pop(U.BATTERY, None)
         self.voltage_v = float(reading)
         self.remaining = b.remaining_from_voltage(self.voltage_v, b.current_a)
-        p = ap.params
-        level = next((i for i, name in ((3, "BAT_EMERGEN_THR"), (2, "BAT_CRIT_THR"), (1, "BAT_LOW_THR"))
-                      if self.remaining < vp.failsafe_value(p, name)), 0)
+        levels = self._levels
+        if levels is None:
+            p = ap.params
+            levels = self._levels = tuple((i, vp.failsafe_value(p, name)) for i, name in (
+                (3, "BAT_EMERGEN_THR"), (2, "BAT_CRIT_THR"), (1, "BAT_LOW_THR")))
+        level = next((i for i, threshold in levels if self.remaining < threshold), 0)
         if level > self.battery_level:
             self.battery_level = level
             self._battery_failsafe(level)
@@ -285,5 +289,6 @@ class Failsafes:
                            resistance_ohm=vp.failsafe_value(p, "BAT1_R_INTERNAL"))
 
     def _on_param(self, name: str, value: float) -> None:
+        self._levels = None
         if name.startswith("BAT1_"):
             self.battery.spec = self._battery_spec()      # the charge stays
