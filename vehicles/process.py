@@ -7,8 +7,9 @@ One asyncio TaskGroup runs:
   every ``WAKE_PERIOD_S`` wall seconds and steps every tick that is due, so it catches up by
   stepping when it falls behind; a backlog beyond ``MAX_LAG_S`` swarm seconds is dropped
   (counted as ``skipped_s``) so the vehicle stays on the swarm's time. The onboard planner
-  runs inside the autopilot every tau;
-- the MAVLink endpoint (``swarm_sitl.mavlink.endpoint.MavlinkEndpoint``);
+  runs inside the autopilot every tau (:mod:`vehicles.physics_loop`);
+- the MAVLink endpoint (``swarm_sitl.mavlink.endpoint.MavlinkEndpoint``); its streams go
+  out on the physics loop's wake-ups (one timer, not two);
 - the neighbour bus (``swarm_sitl.bus.NeighbourBus``): publish our state and read the
   neighbours' ``--bus-rate`` times per swarm second (10, or 200/n for a swarm of n > 20;
   at most 20 times per wall second, at least twice per swarm second: neighbours count as
@@ -42,21 +43,17 @@ from dataclasses import dataclass, field
 from swarm_sitl.bus.auth_options import OPEN_BUS_WARNING, add_bus_auth_arguments, bus_auth_from_args
 from swarm_sitl.bus.credentials import CredentialsError
 from swarm_sitl.common import argtypes
-from swarm_sitl.common.clock import Clock, LockstepClock, ScaledClock, sleep_wall
+from swarm_sitl.common.clock import LockstepClock, ScaledClock
 from swarm_sitl.common.frames import DEFAULT_ORIGIN
 from swarm_sitl.common.lifeline import stop_with_launcher
 from swarm_sitl.common.logs import add_log_level_argument, configure_logging
 from swarm_sitl.common.vehicle_api import Severity
 from swarm_sitl.mavlink.signing_options import add_signing_arguments, signing_from_args
 from vehicles.bus_link import bus_loop, bus_stats, default_bus_rate
+from vehicles.physics_loop import (IDLE_WAKE_PERIOD_S, MAX_LAG_S, MAX_STEPS_PER_WAKE,  # noqa: F401
+                                   TICK_DT_S, WAKE_PERIOD_S, PhysicsLoop)
 from vehicles.proctitle import name_process
 
-TICK_DT_S = 0.01            # simulated seconds per autopilot tick (control + physics step)
-WAKE_PERIOD_S = 0.05        # wall seconds between wake-ups of the physics loop (5 ticks at
-                            # 1x; 0.02 cost ~3 ms CPU more per wall second in wake-ups)
-IDLE_WAKE_PERIOD_S = 0.1    # ... while disarmed and at rest on the ground (nothing moves)
-MAX_LAG_S = 1.0             # swarm seconds of backlog the loop catches up; beyond: skipped
-MAX_STEPS_PER_WAKE = 50     # ticks per wake-up before yielding to MAVLink and the bus
 EXIT_USAGE = 2
 
 
@@ -173,82 +170,6 @@ def parse_config(argv: list[str] | None) -> Config:
     return Config(args, scenario, airframe, port, router)
 
 
-class PhysicsLoop:
-    """Steps the autopilot in fixed simulated ticks, catching up when behind."""
-
-    def __init__(self, autopilot, clock: Clock, recorder=None, dt: float = TICK_DT_S) -> None:
-        self.autopilot = autopilot
-        self.clock = clock
-        self.recorder = recorder
-        self.dt = dt
-        self.started = asyncio.Event()     # set once the loop runs (before time 0 too)
-        self.ticks = 0
-        self.skipped_s = 0.0
-        self._begin()
-
-    def _begin(self) -> None:
-        """Start on the first tick boundary at or after swarm time now (never before 0)."""
-        self.t = math.ceil(max(self.clock.now(), 0.0) / self.dt - 1e-9) * self.dt
-        self._wall0 = time.monotonic()       # the system's: how the CPU keeps up, not swarm time
-        self._t0 = self.t
-
-    def real_time_factor(self) -> float:
-        """Swarm seconds simulated per wall second since start, divided by the speedup."""
-        wall = time.monotonic() - self._wall0
-        return (self.t - self._t0 - self.skipped_s) / wall / self.clock.speedup if wall > 0 else 0.0
-
-    def step_due(self) -> int:
-        """Step every tick that is due (at most MAX_STEPS_PER_WAKE); returns the count."""
-        now = self.clock.now()
-        lag = now - self.t
-        if lag > MAX_LAG_S:
-            skip = math.floor((lag - MAX_LAG_S) / self.dt) * self.dt
-            self.t += skip
-            self.skipped_s += skip
-        steps = 0
-        while self.t + self.dt <= now + 1e-12 and steps < MAX_STEPS_PER_WAKE:
-            self._tick()
-            steps += 1
-        return self._stepped(steps)
-
-    def step_to(self, until: float, most: int = MAX_STEPS_PER_WAKE) -> int:
-        """Lock-step: step the ticks up to swarm time ``until`` (at most ``most``), moving
-        the clock (a LockstepClock) to the end of each; nothing is ever skipped."""
-        steps = 0
-        while self.t + self.dt <= until + 1e-9 and steps < most:
-            self._tick()
-            self.clock.advance_to(self.t)
-            steps += 1
-        return self._stepped(steps)
-
-    def _tick(self) -> None:
-        self.autopilot.tick(self.t, self.dt)
-        if self.autopilot.kill_requested:    # scenario fault "process-kill": no goodbye
-            os.kill(os.getpid(), signal.SIGKILL)
-        self.t += self.dt
-
-    def _stepped(self, steps: int) -> int:
-        self.ticks += steps
-        if self.ticks % 100 < steps:               # about once a swarm second
-            self.autopilot.status["real_time_factor"] = round(self.real_time_factor(), 3)
-        if steps and self.recorder is not None:
-            self.recorder.sample(self.autopilot.snapshot())
-        return steps
-
-    async def run(self) -> None:
-        self._begin()                  # setup before the loop runs is not lag
-        while True:
-            steps = self.step_due()
-            # Running: ticking, or waiting for swarm time 0 (an --epoch in the future).
-            self.started.set()
-            if steps >= MAX_STEPS_PER_WAKE:
-                await asyncio.sleep(0)                 # behind: yield, then keep stepping
-            else:
-                due = self.clock.wall_delay(self.t + self.dt)
-                idle = self.autopilot.resting
-                await sleep_wall(self.clock, max(IDLE_WAKE_PERIOD_S if idle else WAKE_PERIOD_S, due))
-
-
 class _Stop(Exception):
     """Raised inside the TaskGroup when a signal asks the process to stop."""
 
@@ -327,10 +248,14 @@ async def run_vehicle(cfg: Config, *, stdout=None) -> int:
                     from vehicles.lockstep_link import vehicle_lockstep
                     tg.create_task(vehicle_lockstep(stack, cfg, physics, bus, autopilot, clock), name="lockstep")
                 else:
-                    tg.create_task(physics.run(), name="physics")
+                    from swarm_sitl.mavlink.endpoint import MAX_EVENT_WAIT_S
+
+                    def streams() -> float:           # the endpoint's streams on this loop's wake-ups
+                        return endpoint.stream_tick() if endpoint.ready.is_set() else MAX_EVENT_WAIT_S
+                    tg.create_task(physics.run(streams), name="physics")
                     if bus is not None:
                         tg.create_task(bus_loop(bus, autopilot, clock, args.bus_rate, control), name="bus")
-                tg.create_task(endpoint.run(), name="mavlink")
+                tg.create_task(endpoint.run(streams=args.lockstep is not None), name="mavlink")
                 tg.create_task(announce_ready(), name="ready")
                 tg.create_task(wait_for_stop(), name="stop")
         except* _Stop:

@@ -72,7 +72,6 @@ COMPONENT_ID = 1
 DEFAULT_BASE_PORT = ports.DEFAULT_BASE
 DEFAULT_GCS = ("127.0.0.1", ports.GCS_REMOTE)
 NOTICE_INTERVAL_S = 5.0
-STATUSTEXT_CHUNK = 50
 MAX_EVENT_WAIT_S = 0.1
 """Events become STATUSTEXT within this many seconds even when no stream is due."""
 
@@ -177,8 +176,10 @@ class MavlinkEndpoint:
             return {"udp": [self.bind] + ([self.gcs_bind] if self.gcs_bind else []), "tcp": self.tcp_bind}
         return {"udp": [t.sockname(k) for k in range(len(t.udp))], "tcp": t.tcp_address}
 
-    async def run(self) -> None:
-        """Bind, signal ``ready``, stream and serve until cancelled."""
+    async def run(self, *, streams: bool = True) -> None:
+        """Bind, signal ``ready``, stream and serve until cancelled. ``streams=False``: the
+        owner sends the streams by calling :meth:`stream_tick` (one wake-up shared with its
+        own loop, ``vehicles.process``)."""
         tr = transport.Transport(self._on_datagram, self.stats)
         await tr.open([self.bind] + ([self.gcs_bind] if self.gcs_bind else []), self.tcp_bind,
                       who=f"MAVLink endpoint of sysid {self.sysid}")
@@ -187,7 +188,7 @@ class MavlinkEndpoint:
         self._transport = tr
         try:
             self.ready.set()
-            await self._stream_loop()
+            await (self._stream_loop() if streams else asyncio.get_running_loop().create_future())
         finally:
             for task in list(self._tasks):
                 task.cancel()
@@ -256,13 +257,8 @@ class MavlinkEndpoint:
             log.exception("mavlink background task failed")
 
     def _statustext(self, severity: Severity, text: str) -> list:
-        data = text.encode("utf-8", errors="replace")
-        if len(data) <= STATUSTEXT_CHUNK:
-            return [self.dialect.MAVLink_statustext_message(int(severity), data)]
-        self._statustext_id = self._statustext_id % 0xFFFF + 1
-        chunks = [data[i:i + STATUSTEXT_CHUNK] for i in range(0, len(data), STATUSTEXT_CHUNK)][:256]
-        return [self.dialect.MAVLink_statustext_message(int(severity), c, self._statustext_id, n)
-                for n, c in enumerate(chunks)]
+        self._statustext_id, messages = streams.statustext(self.dialect, severity, text, self._statustext_id)
+        return messages
 
     def _send_frames(self, frames: list[bytes], destinations: list[Address]) -> None:
         if self._transport is None or not frames:
@@ -283,14 +279,18 @@ class MavlinkEndpoint:
 
     async def _stream_loop(self) -> None:
         while True:
-            now = self.now_wall()
-            try:
-                self._stream_once(now)
-            except Exception:
-                self.stats["stream_errors"] += 1
-                log.exception("mavlink stream tick failed")
-            delay = min(MAX_EVENT_WAIT_S, self.schedule.next_due(now) - self.now_wall())
-            await sleep_wall(self.clock, delay)
+            await sleep_wall(self.clock, self.stream_tick())
+
+    def stream_tick(self) -> float:
+        """Send the streams due now and the events; returns the wall seconds (of the clock)
+        until something is due (at most MAX_EVENT_WAIT_S)."""
+        now = self.now_wall()
+        try:
+            self._stream_once(now)
+        except Exception:
+            self.stats["stream_errors"] += 1
+            log.exception("mavlink stream tick failed")
+        return min(MAX_EVENT_WAIT_S, self.schedule.next_due(now) - self.now_wall())
 
     def _stream_once(self, now: float) -> None:
         snap = self.snapshot()          # one per stream tick: the mission poll's and every stream's

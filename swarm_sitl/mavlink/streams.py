@@ -264,6 +264,22 @@ def mission_current(ctx: StreamContext, snap: VehicleSnapshot) -> list:
         m.current & 0xFFFF, m.count & 0xFFFF, int(m.state), mode, *(i & 0xFFFFFFFF for i in m.plan_ids))]
 
 
+STATUSTEXT_CHUNK = 50
+"""Characters of text per STATUSTEXT; a longer text goes out in numbered chunks."""
+
+
+def statustext(dialect: ModuleType, severity: int, text: str, last_id: int) -> tuple[int, list]:
+    """STATUSTEXT message(s) of ``text``: (the chunk id now last used, the messages). One
+    message when it fits, else up to 256 chunks sharing a new id (1..65535, after ``last_id``)."""
+    data = text.encode("utf-8", errors="replace")
+    if len(data) <= STATUSTEXT_CHUNK:
+        return last_id, [dialect.MAVLink_statustext_message(int(severity), data)]
+    chunk_id = last_id % 0xFFFF + 1
+    chunks = [data[i:i + STATUSTEXT_CHUNK] for i in range(0, len(data), STATUSTEXT_CHUNK)][:256]
+    return chunk_id, [dialect.MAVLink_statustext_message(int(severity), c, chunk_id, n)
+                      for n, c in enumerate(chunks)]
+
+
 class StreamSchedule:
     """When each stream is next due, in wall seconds of the endpoint's clock
     (:func:`swarm_sitl.common.clock.wall_now`).
