@@ -3,7 +3,9 @@
     python benchmarks/bench_vehicle_cpu.py --scenario six-agents -n 6 --router
 
 Start N swarm-vehicle processes (and a router), measure
-utime+stime from /proc over a window after they are flying."""
+utime+stime from /proc over a window after they are flying (``--scenario none``: waiting
+disarmed on the ground). Prints CPU % of a core per vehicle, the mean in ms of CPU per
+vehicle-second (at 1x: per vehicle-swarm-second) and the 1-minute load before and after."""
 import json, os, sys, time, argparse
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from tests.integration.conftest import ProcessGroup, free_port_block, free_tcp_port, free_udp_port, python_module
@@ -28,6 +30,7 @@ try:
           for i in range(1, a.n + 1)]
     for v in vs: v.wait_ready(60)
     time.sleep(a.warmup)
+    load0 = float(open("/proc/loadavg").read().split()[0])
     c0 = [cpu(v.pid) for v in vs]; t0 = time.monotonic()
     time.sleep(a.window)
     c1 = [cpu(v.pid) for v in vs]; t1 = time.monotonic()
@@ -38,6 +41,8 @@ try:
         stats.append(json.loads(v.stderr_text().strip().splitlines()[-1]))
     print(json.dumps({"scenario": a.scenario, "n": a.n, "router": a.router, "window_s": round(t1 - t0, 1),
                       "cpu_pct": [round(p, 1) for p in pct], "mean_cpu_pct": round(sum(pct) / len(pct), 1),
+                      "ms_per_vehicle_s": round(10 * sum(pct) / len(pct), 1),
+                      "load": [load0, float(open("/proc/loadavg").read().split()[0])],
                       "rtf": [s["real_time_factor"] for s in stats], "skipped_s": [s["skipped_s"] for s in stats]}))
 finally:
     g.close()
