@@ -89,11 +89,12 @@ class PhysicsLoop:
 
     async def run(self, streams=None) -> None:
         """Step until cancelled. ``streams``: a callable that sends the MAVLink streams due
-        and returns the wall seconds until the next (``MavlinkEndpoint.stream_tick``); it is
-        called from this loop's wake-ups (one timer for both: a stream goes out up to
-        ``WAKE_PERIOD_S`` late, at its rate), after the ticks, so it shows the latest one."""
+        and returns (wall seconds until the next is due, the slack: how late one may go out,
+        less than its interval so its rate is kept; ``MavlinkEndpoint.stream_tick``), called
+        on this loop's wake-ups after the ticks (one timer for both): the loop wakes for the
+        streams only when the next is due more than the slack before its own wake-up."""
         self._begin()                  # setup before the loop runs is not lag
-        stream_at = -math.inf          # wall time (the clock's) the streams want a look
+        stream_at, slack = -math.inf, 0.0   # wall time (the clock's) the streams want a look
         while True:
             steps = self.step_due()
             # Running: ticking, or waiting for swarm time 0 (an --epoch in the future).
@@ -101,13 +102,14 @@ class PhysicsLoop:
             stream_wait = math.inf
             if streams is not None:
                 now = wall_now(self.clock)
-                if now >= stream_at:
-                    stream_at = now + streams()
-                stream_wait = max(stream_at - now, WAKE_PERIOD_S)
+                if now >= stream_at - 1e-6:
+                    delay, slack = streams()
+                    stream_at = now + delay
+                stream_wait = stream_at - now
             if steps >= MAX_STEPS_PER_WAKE:
                 await asyncio.sleep(0)                 # behind: yield, then keep stepping
             else:
                 due = self.clock.wall_delay(self.t + self.dt)
                 idle = self.autopilot.resting
                 wait = max(IDLE_WAKE_PERIOD_S if idle else WAKE_PERIOD_S, due)
-                await sleep_wall(self.clock, min(wait, stream_wait))
+                await sleep_wall(self.clock, stream_wait if stream_wait < wait - slack else wait)

@@ -250,8 +250,10 @@ async def run_vehicle(cfg: Config, *, stdout=None) -> int:
                 else:
                     from swarm_sitl.mavlink.endpoint import MAX_EVENT_WAIT_S
 
-                    def streams() -> float:           # the endpoint's streams on this loop's wake-ups
-                        return endpoint.stream_tick() if endpoint.ready.is_set() else MAX_EVENT_WAIT_S
+                    def streams() -> tuple[float, float]:   # the endpoint's streams on its wake-ups
+                        if not endpoint.ready.is_set():
+                            return MAX_EVENT_WAIT_S, 0.0
+                        return endpoint.stream_tick(), min(WAKE_PERIOD_S, endpoint.schedule.shortest_s / 2)
                     tg.create_task(physics.run(streams), name="physics")
                     if bus is not None:
                         tg.create_task(bus_loop(bus, autopilot, clock, args.bus_rate, control), name="bus")

@@ -292,6 +292,11 @@ class StreamSchedule:
         self._defaults = {m: self._interval(hz) for m, hz in rates_hz.items()}
         self._interval_s: dict[int, float | None] = dict(self._defaults)
         self._next: dict[int, float] = {}
+        self.shortest_s = self._shortest()
+        """The shortest interval in effect (s; MAX_INTERVAL_S with no stream on)."""
+
+    def _shortest(self) -> float:
+        return min((i for i in self._interval_s.values() if i is not None), default=MAX_INTERVAL_S)
 
     @staticmethod
     def _interval(hz: float) -> float | None:
@@ -312,6 +317,7 @@ class StreamSchedule:
         else:
             interval = min(MAX_INTERVAL_S, max(MIN_INTERVAL_S, interval_us / 1e6))
         self._interval_s[msgid] = interval
+        self.shortest_s = self._shortest()
         if interval is None:
             self._next.pop(msgid, None)
         else:
