@@ -5,7 +5,15 @@
 Start N swarm-vehicle processes (and a router), measure
 utime+stime from /proc over a window after they are flying (``--scenario none``: waiting
 disarmed on the ground). Prints CPU % of a core per vehicle, the mean in ms of CPU per
-vehicle-second (at 1x: per vehicle-swarm-second) and the 1-minute load before and after."""
+vehicle-second (at 1x: per vehicle-swarm-second) and the 1-minute load before and after.
+
+    python benchmarks/bench_vehicle_cpu.py --in-process --scenario six-agents   # flying
+    python benchmarks/bench_vehicle_cpu.py --in-process --scenario none         # on the ground
+    python benchmarks/bench_vehicle_cpu.py --in-process --scenario six-agents --epoch-ahead
+
+``--in-process``: vehicle 1 alone in this process (``run_vehicle``, no bus), its CPU
+(``time.process_time``) over the window: the vehicle's own cost without the bus's;
+``--epoch-ahead``: swarm time 0 an hour away (waiting for the epoch)."""
 import json, os, sys, time, argparse
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from tests.integration.conftest import ProcessGroup, free_port_block, free_tcp_port, free_udp_port, python_module
@@ -13,7 +21,34 @@ ap = argparse.ArgumentParser()
 ap.add_argument("--scenario", default="one-agent"); ap.add_argument("-n", type=int, default=1)
 ap.add_argument("--router", action="store_true"); ap.add_argument("--warmup", type=float, default=10)
 ap.add_argument("--window", type=float, default=20)
+ap.add_argument("--in-process", action="store_true"); ap.add_argument("--epoch-ahead", action="store_true")
 a = ap.parse_args()
+
+
+def in_process() -> None:
+    import asyncio, io
+    from vehicles.process import parse_config, run_vehicle
+    argv = ["--sysid", "1", "--router", "none", "--gcs", f"127.0.0.1:{free_udp_port()}",
+            "--mavlink-base", str(free_port_block(1))]
+    argv += ["--scenario", a.scenario] if a.scenario != "none" else []
+    argv += ["--epoch", repr(time.monotonic() + 3600)] if a.epoch_ahead else []
+    async def run():
+        task = asyncio.create_task(run_vehicle(parse_config(argv), stdout=io.StringIO()))
+        await asyncio.sleep(a.warmup)
+        load0 = float(open("/proc/loadavg").read().split()[0])
+        c0, t0 = time.process_time(), time.monotonic()
+        await asyncio.sleep(a.window)
+        c1, t1 = time.process_time(), time.monotonic()
+        task.cancel()
+        print(json.dumps({"scenario": a.scenario, "in_process": True, "epoch_ahead": a.epoch_ahead,
+                          "window_s": round(t1 - t0, 1), "ms_per_vehicle_s": round(1e3 * (c1 - c0) / (t1 - t0), 2),
+                          "load": [load0, float(open("/proc/loadavg").read().split()[0])]}))
+    asyncio.run(run())
+
+
+if a.in_process:
+    in_process()
+    sys.exit(0)
 tick = os.sysconf("SC_CLK_TCK")
 def cpu(pid):
     f = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
