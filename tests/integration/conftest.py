@@ -39,6 +39,14 @@ from typing import Callable
 import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
+
+# A shell that starts a command in the background without job control (``cmd &`` in a
+# script) starts it with SIGINT ignored, and an ignored signal survives exec: every process
+# the tests start would then ignore the Ctrl-C (SIGINT) some tests send, e.g. to stop
+# ``swarm-gcs record``. A Python handler does not survive exec, so installing Python's own
+# here gives the children the default disposition, whatever started the test run.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 DEFAULT_PORTS = frozenset({7447, 14550} | set(range(14540, 14800)) | set(range(18570, 18830))
                           | set(range(5760, 8300)))
 
