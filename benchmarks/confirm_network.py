@@ -23,7 +23,6 @@ import json
 import math
 import os
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -34,16 +33,12 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
+sys.path.insert(0, str(ROOT))
+from tests.integration.conftest import free_port_block, free_tcp_port  # noqa: E402
 KEYS = {"loss": ("network", "loss"), "latency": ("network", "latency_s"),
         "range": ("network", "range_m"), "gnss": ("sensors", "gnss_noise_m")}
 TOLERANCE_M = 0.1          # as swarm-sitl bench: every distance within 0.1 m, held to the end
 RUN_WALL_S = 900.0         # a run that has not stopped by then is killed (its process group)
-
-
-def free_tcp_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def scenario_text(base: str, curve: str, x: float) -> str:
@@ -113,7 +108,8 @@ def one_run(base: str, curve: str, x: float, seed: int, deadline_s: float, work:
     path = work / f"{base}-{curve}-{x:g}-{seed}.toml"
     path.write_text(text)
     log_dir = work / f"logs-{curve}-{x:g}-{seed}"
-    mavlink_base = 20000 + (os.getpid() * 7 + seed * 97) % 30000
+    scenario = loads_scenario(text)
+    mavlink_base = free_port_block(len(scenario.vehicles))
     argv = [sys.executable, "-m", "swarm_sitl.cli", "up", "--json", "--scenario", str(path),
             "--speedup", "max", "--until-converged", "--deadline", f"{deadline_s:g}",
             "--seed", str(seed), "--flight-logs", "--log-dir", str(log_dir), "--gcs", "none",
@@ -130,7 +126,7 @@ def one_run(base: str, curve: str, x: float, seed: int, deadline_s: float, work:
             proc.wait()
     report = next((json.loads(l) for l in out.splitlines() if '"report"' in l), {})
     tracks, link = read_logs(log_dir)
-    judged = judge(loads_scenario(text), tracks, report.get("formation_start_s"))
+    judged = judge(scenario, tracks, report.get("formation_start_s"))
     start = report.get("formation_start_s")
     conv = judged["converged_at_s"]
     return {"curve": curve, "x": x, "seed": seed, "wall_s": round(time.monotonic() - started, 1),
