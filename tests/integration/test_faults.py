@@ -44,8 +44,10 @@ DEADLINE_S = 200.0             # swarm seconds before the launcher gives up on c
 C = 1.0                        # safety distance of the six-agent scenarios, m
 
 
-def fly(procs, swarm: str, tmp_path: Path, scenario: str) -> tuple[dict, dict, SwarmWatch]:
-    """Run ``scenario`` until converged, watching the swarm over Zenoh all along."""
+def fly(procs, swarm: str, tmp_path: Path, scenario: str,
+        lockstep: bool = False) -> tuple[dict, dict, SwarmWatch]:
+    """Run ``scenario`` until converged, watching the swarm over Zenoh all along.
+    ``lockstep``: swarm time waits for every vehicle (the flight does not depend on the load)."""
     router_port = free_tcp_port()
     launcher = procs.start([
         sys.executable, "-m", "swarm_sitl.cli", "up", "--json", "--scenario", scenario,
@@ -53,7 +55,8 @@ def fly(procs, swarm: str, tmp_path: Path, scenario: str) -> tuple[dict, dict, S
         "--mavlink-base", str(free_port_block(6)), "--gcs", "none", "--seed", "1",
         "--speedup", str(SPEEDUP), "--start-delay", str(START_DELAY_S),
         "--until-converged", "--deadline", str(DEADLINE_S),
-        "--log-dir", str(tmp_path), "--flight-logs"], name=f"up {scenario}")
+        "--log-dir", str(tmp_path), "--flight-logs", *(["--lockstep"] if lockstep else [])],
+        name=f"up {scenario}")
     up = launcher.wait_json(lambda o: o.get("event") == "up", 60)
     watch = SwarmWatch(load_scenario(scenario), members=True)
     with up_observer(up, swarm).open(timeout_s=30.0) as observer:
@@ -179,7 +182,7 @@ def test_two_adjacent_motors_of_uav4_bring_it_down_upright_and_five_reform(procs
                                                                           tmp_path):
     """Beyond the thesis: motor 1 of UAV4 at 40 s (it flies on, spinning at 15 rad/s), motor
     2 at 45 s (no hover left): a spin-stabilised descent where it is, out of the formation."""
-    up, report, watch = fly(procs, unique_swarm, tmp_path, "motor-pair-failure-uav4")
+    up, report, watch = fly(procs, unique_swarm, tmp_path, "motor-pair-failure-uav4", lockstep=True)
     assert_converged_to(report, "motor-pair-failure-uav4", [1, 2, 3, 5, 6])
     assert report["final_positions"]["4"][2] <= 0.05 and watch.members.active[4] is False
     samples, events = flight_log(tmp_path, 4)

@@ -180,5 +180,11 @@ def test_formation_change_in_flight_and_goto_are_acknowledged(swarm):
     assert all(f"vehicle {i}: formation start: ACCEPTED" in out.stdout for i in VEHICLES)
     out = gcs(port, "goto", "--sysid", "1", "2", "1")
     assert out.returncode == 0 and "vehicle 1: goto 2 1: ACCEPTED" in out.stdout, out.stdout + out.stderr
-    target = status(port)[1]["position_target_m"]
-    assert target is not None and abs(target["x_east"] - 2.0) < 0.6 and abs(target["y_north"] - 1.0) < 0.6
+    # the reference moves toward the goal and POSITION_TARGET_LOCAL_NED comes at 2 Hz: wait for it
+    deadline = time.monotonic() + 15
+    while True:
+        v1 = status(port)[1]
+        target = v1["position_target_m"]
+        if target is not None and abs(target["x_east"] - 2.0) < 0.6 and abs(target["y_north"] - 1.0) < 0.6:
+            break
+        assert time.monotonic() < deadline, v1
