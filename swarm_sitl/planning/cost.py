@@ -29,6 +29,18 @@ tracking lag of the real vehicle behind its reference; static obstacles get 0); 
 far h is outside the box |h_x|, |h_y| <= step_bound. With ``hard_safety=False``
 (thesis-exact) only the box counts and c acts solely through the soft terms alpha and Obs.
 
+Violation tiers (ours, issue 13): when no step is feasible, the planner takes the least
+violating one, and a plain sum of shortfalls lets a step into one keep-out win by
+relieving another. Boxed in between a static obstacle and the margins grown around stale
+neighbours (90 % loss), a vehicle of ten-agents-obstacles took such steps and came to
+0.912 m of an obstacle (c = 1 m). The comparison (``keys``, and ``evaluate(tiered=True)``
+for the PSO) therefore adds, on top of the sum in metres,
+TIER_C * sum of max(0, c - distance) over neighbours and lost vehicles (their bare c: the
+margin is a worst case, c around the last known position is the likely one) and
+TIER_STATIC * sum of max(0, c'_k - distance) over the map's static obstacles (known
+exactly: entering their c' is a certain violation). Among steps that touch neither,
+nothing changes; ``evaluate`` alone still reports the plain metres.
+
 Implementation (this is the hot loop of every planner; on the 2-core CI box each numpy
 call costs 1-3 us whatever its size, so the count of calls is the cost): points are
 complex numbers x + iy, so each distance is one subtract and one abs over the population;
@@ -54,6 +66,11 @@ INFEASIBLE_KEY = 1e12
 #: Slack (m) of the "no in-box step can violate this point" test; far above rounding.
 _REACH_SLACK = 1e-6
 
+#: Weight of a shortfall inside a neighbour's or a lost vehicle's bare c (violation tiers).
+TIER_C = 1e3
+#: Weight of a shortfall inside a static obstacle's keep-out (violation tiers).
+TIER_STATIC = 1e6
+
 
 class CostModel:
     """Eq. 3.13 for one LocalProblem, precomputed for repeated population evaluations.
@@ -68,7 +85,8 @@ class CostModel:
     """
 
     __slots__ = ("problem", "step_bound", "squared", "hard", "_P", "_D", "_W", "_clear",
-                 "_rows", "_wrows", "_obs", "_reach", "_neg_inv_sigma", "_scratch")
+                 "_bare", "_tier", "_rows", "_wrows", "_obs", "_reach", "_neg_inv_sigma",
+                 "_scratch")
 
     def __init__(self, problem: LocalProblem, params: PlannerParams):
         self.problem = p = problem
@@ -94,19 +112,26 @@ class CostModel:
         clear[:q] += np.where(k > 0, p.neighbour_margin + p.neighbour_margins, 0.0)
         clear[q:q + m] += p.obstacle_margins
         clear[-1] = -np.inf
+        bare = np.full(rows, c)                                   # violation tiers
+        tier = np.full(rows, TIER_C)
+        static = slice(q, q + p.static_obstacles)
+        bare[static], tier[static] = clear[static], TIER_STATIC
+        bare[-1], tier[-1] = -np.inf, 0.0
         self._reach = 0
         if self.hard:                            # rows some in-box step can violate first
             near = np.abs(P) - s * math.sqrt(2.0) < clear + _REACH_SLACK
             self._reach = int(near.sum())
             if self._reach:
                 order = np.argsort(~near, kind="stable")
-                P, D, A, AB, O, clear = (v[order] for v in (P, D, A, AB, O, clear))
+                P, D, A, AB, O, clear, bare, tier = (
+                    v[order] for v in (P, D, A, AB, O, clear, bare, tier))
         self._rows = rows
         # w is needed on the neighbour/obstacle rows only (Pd is last, with B = O = 0)
         self._wrows = wrows = rows - 1 if (q and np.any(k > 0)) or m else 0
         self._obs = bool(m)
         self._W = np.concatenate([A, AB[:wrows], O[:wrows] if m else O[:0]])
         self._P, self._D, self._clear = P, D, clear
+        self._bare, self._tier = bare, tier
         self._neg_inv_sigma = -1.0 / sigma
         self._scratch = {}
 
@@ -119,14 +144,15 @@ class CostModel:
                 np.empty((rows, n), np.complex128),            # P - Hc
                 np.empty((rows, n)),                           # d
                 np.empty((self._W.shape[0], n)),               # [E; E w; w]
-                np.empty((max(self._reach, 1), n)))            # c' - d
+                np.empty((max(self._reach, 1), n)),            # c' - d
+                np.repeat(self._bare[:max(self._reach, 1), None], n, axis=1))  # bare c
         self._scratch[n] = bufs
         return bufs
 
     def _cost_c(self, Hc: np.ndarray) -> np.ndarray:
         """Costs (n,) of complex steps Hc (n,); leaves the distances in the d buffer."""
         bufs = self._scratch.get(Hc.shape[0]) or self._buffers(Hc.shape[0])
-        Pn, Dn, _, diff, d, st, _ = bufs
+        Pn, Dn, _, diff, d, st, _, _ = bufs
         rows, wrows = self._rows, self._wrows
         np.abs(np.subtract(Pn, Hc, out=diff), out=d)
         e = st[:rows]
@@ -151,31 +177,41 @@ class CostModel:
         cost = self._cost_c(Hc)
         r = self._reach
         if r:
-            _, _, Cn, _, d, _, short = self._scratch[Hc.shape[0]]
+            _, _, Cn, _, d, _, short, Bn = self._scratch[Hc.shape[0]]
             short = np.subtract(Cn[:r], d[:r], out=short)
             if short.max() > 0.0:
-                viol = np.maximum(short, 0.0).sum(axis=0)
+                viol = np.maximum(short, 0.0).sum(axis=0) + self._tiers(Bn, d, r)
                 return np.where(viol > 0.0, INFEASIBLE_KEY * (1.0 + viol), cost)
         return cost
+
+    def _tiers(self, Bn: np.ndarray, d: np.ndarray, r: int) -> np.ndarray:
+        """The tiered part of the violation (n,) of the distances d of the first r rows."""
+        inside = np.subtract(Bn[:r], d[:r])
+        np.maximum(inside, 0.0, out=inside)
+        return self._tier[:r].dot(inside)
 
     def keys(self, H: np.ndarray) -> np.ndarray:
         """Feasibility-first keys (n,) of in-box steps H (n,2), C-contiguous: the cost
         where feasible, INFEASIBLE_KEY * (1 + violation) where not; smaller is better."""
         return self._keys_c(H.view(np.complex128)[:, 0])
 
-    def evaluate(self, H: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def evaluate(self, H: np.ndarray, *, tiered: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Costs (n,) and constraint violations (n,) of candidate steps H (n,2), metres;
-        the violation includes how far h lies outside the box |h_x|, |h_y| <= step_bound."""
+        the violation includes how far h lies outside the box |h_x|, |h_y| <= step_bound.
+        ``tiered``: add the violation tiers (module docstring), for comparisons."""
         H = np.ascontiguousarray(H, dtype=float).reshape(-1, 2)
         cost = self._cost_c(H.view(np.complex128)[:, 0])
         outside = np.abs(H) - self.step_bound
         viol = np.maximum(outside, 0.0).sum(axis=1)
         if self.hard:
-            _, _, Cn, _, d, _, _ = self._scratch[H.shape[0]]
+            _, _, Cn, _, d, _, _, _ = self._scratch[H.shape[0]]
             # an in-box step cannot violate the rows past self._reach; others may
             r = self._reach if outside.size == 0 or outside.max() <= 0.0 else self._rows
             if r:
                 viol += np.maximum(Cn[:r] - d[:r], 0.0).sum(axis=0)
+                if tiered:
+                    inside = np.maximum(self._bare[:r, None] - d[:r], 0.0)
+                    viol += self._tier[:r].dot(inside)
         return cost, viol
 
 

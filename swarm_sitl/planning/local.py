@@ -128,4 +128,5 @@ def local_problem(i: int, positions, active, formation: FormationGeometry, obsta
                         neighbour_positions=pos[nb], neighbour_distances=desired,
                         neighbour_weights=np.ones(nb.size), obstacles=all_obstacles,
                         neighbour_margin=margin, obstacle_margins=obstacle_margins,
-                        neighbour_margins=None if extra is None else extra[nb])
+                        neighbour_margins=None if extra is None else extra[nb],
+                        static_obstacles=obs.shape[0])

@@ -54,7 +54,11 @@ class LocalProblem:
     neighbour_margins: per-neighbour extra keep-out (q,), m, >= 0, on top of
     neighbour_margin for neighbours with k_j > 0, hard constraint only: the age and
     uncertainty margin of planning.margin (default all 0: the thesis's exact, instant
-    information).
+    information);
+    static_obstacles: how many of the leading ``obstacles`` rows are the map's static
+    obstacles (the rest are lost vehicles, planning.local); None: all of them. When no step
+    is feasible, a step into a static obstacle's keep-out is the last one chosen
+    (cost.py, violation tiers).
     """
 
     position: np.ndarray
@@ -67,6 +71,7 @@ class LocalProblem:
     neighbour_margin: float = 0.0
     obstacle_margins: np.ndarray | None = None
     neighbour_margins: np.ndarray | None = None
+    static_obstacles: int | None = None
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -100,6 +105,10 @@ class LocalProblem:
         if (nm < 0).any():
             raise ValueError("neighbour_margins: each margin must be >= 0, m")
         set_(self, "neighbour_margins", nm)
+        static = obs.shape[0] if self.static_obstacles is None else self.static_obstacles
+        if not (isinstance(static, (int, np.integer)) and 0 <= static <= obs.shape[0]):
+            raise ValueError(f"static_obstacles: must be an integer in 0..{obs.shape[0]}, got {static!r}")
+        set_(self, "static_obstacles", int(static))
         m = float(self.neighbour_margin)
         if not (math.isfinite(m) and m >= 0):
             raise ValueError(f"neighbour_margin: must be a finite number >= 0, got {m!r}")

@@ -62,7 +62,7 @@ class AdaptivePSOPlanner:
         vmax = 2.0 * s
         x = rng.uniform(-s, s, size=(n, 2))
         vel = rng.uniform(-s, s, size=(n, 2))
-        f, v = model.evaluate(x)
+        f, v = model.evaluate(x, tiered=True)
         evaluations = n
         pb_x, pb_f, pb_v = x.copy(), f.copy(), v.copy()
         b = best_index(f, v)
@@ -81,7 +81,7 @@ class AdaptivePSOPlanner:
             wall = np.abs(x) > s
             x = np.clip(x, -s, s)
             vel[wall] = 0.0
-            f, v = model.evaluate(x)
+            f, v = model.evaluate(x, tiered=True)
             evaluations += n
             imp = (v < pb_v) | ((v == pb_v) & (f < pb_f))
             pb_x[imp], pb_f[imp], pb_v[imp] = x[imp], f[imp], v[imp]
