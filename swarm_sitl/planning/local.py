@@ -81,7 +81,7 @@ def local_problem(i: int, positions, active, formation: FormationGeometry, obsta
     horizontal axis (own entry = sigma_i); ``speed_mps``: a neighbour's possible speed
     v_max (default step_bound * sqrt(2) / period_s); ``sigma_k``: k. Under the hard
     safety constraint each neighbour's keep-out becomes c + step_bound * sqrt(2) +
-    v_max * age_j + k (sigma_i + sigma_j) (LocalProblem.neighbour_margins), each lost
+    v_max * age_j + k hypot(sigma_i, sigma_j) (LocalProblem.neighbour_margins), each lost
     vehicle's c + LOST_VEHICLE_MARGIN_M + that (dropped once v_max * age_j exceeds the
     formation's span, planning.margin.lost_kept), and each static obstacle's c + k sigma_i
     (its position is known exactly, vehicle i's own is not)."""

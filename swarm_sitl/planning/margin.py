@@ -13,16 +13,20 @@ What a real vehicle has instead: q_j is the state j last published, ``age_j`` se
 (swarm now - its time_s), and every position is an estimate with a 1-sigma error sigma
 per horizontal axis (fcs.estimator). So the constraint is tightened, per neighbour, to
 
-    c' = c + m_step + v_max * age_j + k * (sigma_i + sigma_j)
+    c' = c + m_step + v_max * age_j + k * sqrt(sigma_i^2 + sigma_j^2)
 
 - v_max * age_j: how far j may have moved since its state was taken. v_max is the
   neighbour's possible reference speed, step_bound * sqrt(2) / period_s (a vehicle's
   reference moves at most step_bound per axis per period, eq. 3.16), or the caller's
   ``speed_mps`` (e.g. the airframe's limit);
-- k * (sigma_i + sigma_j): the relative position error along the line of sight has a
-  1-sigma of sqrt(sigma_i^2 + sigma_j^2) <= sigma_i + sigma_j; k = SIGMA_K = 2 covers
-  97.7 % of it one-sided at any instant (the errors are correlated in time, through the
-  GNSS bias, so this is a per-instant figure, not a per-flight one).
+- k * sqrt(sigma_i^2 + sigma_j^2): the relative position error along the line of sight
+  has that 1-sigma (the two vehicles' errors are drawn independently; common-mode GNSS
+  errors of nearby receivers would only make it smaller). k = SIGMA_K = 4 leaves it
+  outside with probability 3.2e-5 one-sided per independent fix. The bound has to hold
+  per flight, not per instant: a vehicle holding the edge of a keep-out meets a fresh
+  white-noise draw every fix, and with k = 2 (2.3 % per draw, session 5) 100 runs of
+  ten-agents-obstacles at 0.5 m of noise found a true separation of 0.955 m;
+- a static obstacle: k * sigma_i (the map's position is exact, the vehicle's own is not).
 
 The TRUE separation then stays >= c while the information is no older and no worse than
 stated.
@@ -52,8 +56,9 @@ import math
 
 import numpy as np
 
-#: k: position 1-sigmas added to the keep-out (per-instant one-sided 97.7 % at 2).
-SIGMA_K = 2.0
+#: k: 1-sigmas of the line-of-sight position error added to the keep-out (one-sided
+#: 3.2e-5 per independent fix at 4: a per-flight bound, module docstring).
+SIGMA_K = 4.0
 #: A lost vehicle's keep-out is dropped once its reach v_max * age exceeds this many
 #: formation spans (:func:`lost_kept`).
 LOST_REACH_SPANS = 1.0
@@ -78,7 +83,7 @@ def _per_vehicle(name: str, value, n: int) -> np.ndarray:
 def information_margins(i: int, n: int, ages=None, sigmas=None, *, speed_mps: float,
                         sigma_k: float = SIGMA_K) -> np.ndarray:
     """Extra keep-out (n,), m, of every vehicle j as seen by vehicle i:
-    ``speed_mps * ages[j] + sigma_k * (sigmas[i] + sigmas[j])`` (0 for j = i).
+    ``speed_mps * ages[j] + sigma_k * hypot(sigmas[i], sigmas[j])`` (0 for j = i).
 
     ``ages`` (n,) s and ``sigmas`` (n,) m, both >= 0, None meaning all 0."""
     if not (math.isfinite(speed_mps) and speed_mps >= 0):
@@ -87,7 +92,7 @@ def information_margins(i: int, n: int, ages=None, sigmas=None, *, speed_mps: fl
         raise ValueError(f"sigma_k: must be a finite number >= 0, got {sigma_k!r}")
     age = _per_vehicle("ages", ages, n)
     sig = _per_vehicle("sigmas", sigmas, n)
-    out = speed_mps * age + sigma_k * (sig[i] + sig)
+    out = speed_mps * age + sigma_k * np.hypot(sig[i], sig)
     out[i] = 0.0
     return out
 

@@ -1,5 +1,5 @@
 """Age- and uncertainty-aware keep-out (planning.margin, issue 13 item 5): the hard safety
-constraint grows by v_max * age_j + k (sigma_i + sigma_j), and nothing changes without it."""
+constraint grows by v_max * age_j + k hypot(sigma_i, sigma_j), and nothing changes without it."""
 import math
 
 import numpy as np
@@ -30,7 +30,8 @@ def test_possible_speed_is_the_reference_bound():
 def test_information_margins_formula_and_own_entry():
     m = information_margins(1, 3, ages=[0.5, 9.0, 2.0], sigmas=[0.1, 0.3, 0.0],
                             speed_mps=0.4, sigma_k=2.0)
-    assert m.tolist() == pytest.approx([0.4 * 0.5 + 2 * 0.4, 0.0, 0.4 * 2.0 + 2 * 0.3])
+    assert m.tolist() == pytest.approx([0.4 * 0.5 + 2 * math.hypot(0.3, 0.1), 0.0,
+                                        0.4 * 2.0 + 2 * 0.3])
 
 
 @pytest.mark.parametrize("kw,why", [
@@ -66,7 +67,7 @@ def test_neighbour_keep_out_grows_with_age_and_sigma():
     fresh = local_problem(0, pos, act, geo, [], P)
     assert evaluate(fresh, H, P)[1][0] == 0.0
     old = local_problem(0, pos, act, geo, [], P, ages=[0.0, 1.0], sigmas=[0.1, 0.1])
-    want = C + STEP + possible_speed(P.step_bound, P.period_s) * 1.0 + SIGMA_K * 0.2
+    want = C + STEP + possible_speed(P.step_bound, P.period_s) * 1.0 + SIGMA_K * math.hypot(0.1, 0.1)
     assert old.neighbour_margins[0] == pytest.approx(want - C - STEP)
     assert evaluate(old, H, P)[1][0] == pytest.approx(want - 1.6)
     # explicit speed (e.g. the airframe's limit)

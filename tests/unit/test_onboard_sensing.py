@@ -11,6 +11,7 @@ import pytest
 
 from swarm_sitl.common.clock import ManualClock
 from swarm_sitl.common.vehicle_api import FlightMode
+from swarm_sitl.planning.margin import SIGMA_K
 from swarm_sitl.scenario import load_scenario
 from swarm_sitl.sim.airframe import load_airframe
 from vehicles.autopilot import Autopilot
@@ -158,10 +159,10 @@ def _tight_triangle(airframe, tmp_path, sigma_k: float) -> float:
 
 
 def test_the_uncertainty_margin_keeps_the_true_separation_above_c(airframe, tmp_path):
-    """What k (sigma_i + sigma_j) buys: with it the vehicles refuse the too-tight triangle
+    """What k hypot(sigma_i, sigma_j) buys: with it the vehicles refuse the too-tight triangle
     and stay c apart in truth; with k = 0 (ages only) they close on their estimates and,
     in truth, come within c."""
-    assert _tight_triangle(airframe, tmp_path, 2.0) >= 1.0
+    assert _tight_triangle(airframe, tmp_path, SIGMA_K) >= 1.0
     assert _tight_triangle(airframe, tmp_path, 0.0) < 1.0
 
 

@@ -47,7 +47,7 @@ class PlannerGlue:
         #: the process (the bus's truth channel) or a test; None: the sensor sees nothing.
         self.truth_source: TruthSource | None = None
         self._truth_failed = False
-        #: k of the uncertainty margin k (sigma_i + sigma_j) (planning.margin.SIGMA_K).
+        #: k of the uncertainty margin k hypot(sigma_i, sigma_j) (planning.margin.SIGMA_K).
         self.sigma_k = SIGMA_K
         if scenario is not None:
             sensors = scenario.sensors
