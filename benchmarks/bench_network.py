@@ -128,13 +128,16 @@ def one_run(task) -> dict:
     return out
 
 
-def summarise(curve: str, x: float, runs: list[dict], bound_s: float, at_s: float) -> dict:
+def summarise(curve: str, x: float, runs: list[dict], bound_s: float, at_s: float,
+              safety_distance_m: float = 1.0) -> dict:
+    """One point's row; ``under_c``: runs whose smallest true separation is below c."""
     times = np.array([r["converged_at_s"] for r in runs if r["converged_at_s"] is not None])
     out = {"x": None if math.isinf(x) else x, "runs": len(runs), "converged": int(times.size),
            "median_s": float(np.median(times)) if times.size else None,
            "p90_s": float(np.quantile(times, 0.9)) if times.size else None,
            "kinematic_bound_s": bound_s,
            "min_separation_m": min(r["min_separation_m"] for r in runs),
+           "under_c": sum(r["min_separation_m"] < safety_distance_m for r in runs),
            "median_min_separation_m": float(np.median([r["min_separation_m"] for r in runs])),
            "median_final_error_m": float(np.nanmedian([r["final_error_m"] for r in runs]))
            if any(math.isfinite(r["final_error_m"]) for r in runs) else None,
@@ -173,7 +176,8 @@ def run_curve(curve: str, scenario_name: str, points, runs: int, seed: int, jobs
             if progress:
                 progress(len(results), len(tasks))
     bound = bounds(base)[1 if base.formation.assignment == "anonymous" else 0]
-    rows = [summarise(curve, float(x), [r for r in results if r["x"] == float(x)], bound, at_s)
+    c = base.planner.safety_distance
+    rows = [summarise(curve, float(x), [r for r in results if r["x"] == float(x)], bound, at_s, c)
             for x in points]
     return {"curve": curve, "scenario": scenario_name, "runs_per_point": runs, "seed": seed,
             "safety_distance_m": base.planner.safety_distance, "at_s": at_s,
@@ -186,7 +190,7 @@ def run_curve(curve: str, scenario_name: str, points, runs: int, seed: int, jobs
 
 def markdown(result: dict) -> str:
     curve = result["curve"]
-    head = ["x", "converged", "median s", "p90 s", "bound s", "min true sep m",
+    head = ["x", "converged", "median s", "p90 s", "bound s", "min true sep m", "runs < c",
             "median final error m", "delivered"]
     if curve == "partition":
         head += ["re-formed", "re-form median s", "re-form p90 s"]
@@ -195,7 +199,8 @@ def markdown(result: dict) -> str:
     for p in result["points"]:
         cells = ["inf" if p["x"] is None else f"{p['x']:g}", f"{p['converged']}/{p['runs']}",
                  f(p["median_s"]), f(p["p90_s"]), f(p["kinematic_bound_s"]),
-                 f(p["min_separation_m"], ".3f"), f(p["median_final_error_m"], ".2f"),
+                 f(p["min_separation_m"], ".3f"), str(p.get("under_c", "n/a")),
+                 f(p["median_final_error_m"], ".2f"),
                  f"{p['delivered']:.3f}"]
         if curve == "partition":
             cells += [f"{p['reformed']}/{p['runs']}", f(p["reform_median_s"]), f(p["reform_p90_s"])]

@@ -50,11 +50,12 @@ def test_summaries_count_the_runs_and_the_re_formation_after_healing():
     runs = [{"converged_at_s": c, "min_separation_m": s, "final_error_m": 0.1,
              "delivered": 0.5, "cpu_s": 1.0}
             for c, s in ((130.0, 2.0), (None, 0.8), (110.0, 3.0))]
-    row = bn.summarise("partition", 20.0, runs, 78.0, 100.0)
-    assert row["converged"] == 2 and row["median_s"] == 120.0
+    row = bn.summarise("partition", 20.0, runs, 78.0, 100.0, 1.0)
+    assert row["converged"] == 2 and row["median_s"] == 120.0 and row["under_c"] == 1
     assert row["min_separation_m"] == 0.8 and row["reformed"] == 2
     assert row["reform_median_s"] == 5.0            # max(0, 130 - 120) and max(0, 110 - 120)
-    assert "| 20 | 2/3 |" in bn.markdown({"curve": "partition", "points": [row]})
+    table = bn.markdown({"curve": "partition", "points": [row]})
+    assert "| 20 | 2/3 |" in table and "| 0.800 | 1 |" in table
 
 
 def test_one_run_reports_what_the_fleet_flew():
