@@ -47,7 +47,11 @@ class Member:
         self._lock = threading.Lock()
         self.session = zenoh.open(session_config("client", connect=(f"tcp/127.0.0.1:{port}",), auth=auth))
         self.subs = [self.session.declare_subscriber(state_key(swarm), self._record),
-                     self.session.liveliness().declare_subscriber(alive_key(swarm), self._record)]
+                     # history: also the tokens already declared when this subscription
+                     # reaches its router (without it, a token declared while the
+                     # subscription is on its way is never delivered: seen under load)
+                     self.session.liveliness().declare_subscriber(alive_key(swarm), self._record,
+                                                                  history=True)]
 
     def _record(self, sample) -> None:
         with self._lock:

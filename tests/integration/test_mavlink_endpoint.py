@@ -266,8 +266,16 @@ def test_garbage_never_stops_heartbeats_or_commands(served, client):
             raw.sendto(data, ("127.0.0.1", served.port))
     finally:
         raw.close()
-    client.mav.ping_send(1, 99, 0, 0)                       # a barrier: handled after the garbage
-    wait_for(client, "PING", cond=lambda m: m.seq == 99)
+    # a barrier, handled after the garbage. UDP may drop it when the flood fills the
+    # socket's buffer of a loaded box, so it is sent again, as a client would, until answered
+    deadline = time.monotonic() + 30.0
+    while True:
+        client.mav.ping_send(1, 99, 0, 0)
+        try:
+            wait_for(client, "PING", timeout=1.0, cond=lambda m: m.seq == 99)
+            break
+        except AssertionError:
+            assert time.monotonic() < deadline, "no PING reply within 30 s of the garbage"
     for _ in range(2):                                      # the 1 Hz stream goes on
         wait_for(client, "HEARTBEAT")
     assert command(client, 3, 400, 1).result == 0
