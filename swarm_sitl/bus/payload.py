@@ -7,14 +7,19 @@ Anything that fails raises :class:`PayloadError` naming the offending field (its
 ``reason`` is one of :data:`MALFORMED_REASONS`); receivers count and drop it (see
 :mod:`swarm_sitl.bus.intake`), a malformed sample never stops a vehicle.
 
-Wire format, version 1 (``PAYLOAD_VERSION``): one JSON object, ``"version": 1`` first,
+Wire format, version 2 (``PAYLOAD_VERSION``): one JSON object, ``"version": 2`` first,
 then the fields below; unknown fields, missing fields and any other version are refused.
 Moving from ``json`` to msgspec kept the format (same keys, same JSON types), so the
-version did not change; a change of fields or meaning must bump it.
+version did not change; a change of fields or meaning must bump it. Version 2 added the
+state's ``position_sigma_m`` (the sender's horizontal 1-sigma position error per axis, m;
+null: exact sensors, or not known), so a receiver can widen its keep-out of a neighbour
+whose navigation filter has lost GNSS. A version-1 payload is refused with reason
+"version" like any other version (every host of a swarm runs one release); the fault
+report's fields did not change, it carries the same version number.
 
 Bounds (beyond which a value is not a state of a vehicle of this simulator): positions
 within +-1e6 m, velocities within +-1e3 m/s, swarm time 0..1e9 s, sysid 1..16 777 215,
-mode 1..32 characters, 1..16 motors. Positions and velocities are in the swarm ENU frame
+mode 1..32 characters, 1..16 motors, position sigma 0..1e3 m or null. Positions and velocities are in the swarm ENU frame
 (x east, y north, z up; metres, m/s); ``time_s`` is swarm time (seconds since the swarm's
 shared epoch, see :mod:`swarm_sitl.common.clock`).
 """
@@ -26,13 +31,14 @@ from typing import Annotated, Any, Literal, Optional
 
 import msgspec
 
-PAYLOAD_VERSION = 1
+PAYLOAD_VERSION = 2
 MAX_PAYLOAD_BYTES = 4096
 FAULT_KINDS = ("motor", "agent-loss")
 MAX_SYSID = 16_777_215
 POSITION_LIMIT_M = 1e6
 SPEED_LIMIT_MPS = 1e3
 TIME_LIMIT_S = 1e9
+SIGMA_LIMIT_M = 1e3
 MALFORMED_REASONS = ("too-large", "not-json", "invalid", "version")
 
 
@@ -56,6 +62,7 @@ _Mode = Annotated[str, msgspec.Meta(min_length=1, max_length=32)]
 _Motors = Annotated[tuple[bool, ...], msgspec.Meta(min_length=1, max_length=16)]
 _Motor = Annotated[int, msgspec.Meta(ge=1, le=16)]
 _Thrust = Annotated[float, msgspec.Meta(ge=0.0, le=1.0)]
+_Sigma = Annotated[float, msgspec.Meta(ge=0.0, le=SIGMA_LIMIT_M)]
 
 
 class _StateWire(msgspec.Struct, forbid_unknown_fields=True):
@@ -69,6 +76,7 @@ class _StateWire(msgspec.Struct, forbid_unknown_fields=True):
     active: bool
     faulty: bool
     motor_failed: _Motors
+    position_sigma_m: Optional[_Sigma]   # required on the wire, null allowed
 
 
 class _FaultWire(msgspec.Struct, forbid_unknown_fields=True):
@@ -151,10 +159,13 @@ class NeighbourState:
     active: bool = True                 # k_j of eq. 5.1: still part of the formation
     faulty: bool = False                # a motor fault has been detected on board
     motor_failed: tuple[bool, ...] = (False,) * 6
+    #: horizontal 1-sigma position error per axis of ``position_m``, m (the sender's
+    #: navigation filter); None: exact sensors (the simulator's truth) or not known
+    position_sigma_m: float | None = None
     version: int = PAYLOAD_VERSION
 
     FIELDS = ("version", "sysid", "time_s", "position_m", "velocity_mps", "mode", "armed",
-              "active", "faulty", "motor_failed")
+              "active", "faulty", "motor_failed", "position_sigma_m")
 
     def __post_init__(self) -> None:
         # Validate on construction too, so a sender cannot publish what receivers would drop.
@@ -163,6 +174,7 @@ class NeighbourState:
         object.__setattr__(self, "velocity_mps", wire.velocity_mps)
         object.__setattr__(self, "motor_failed", wire.motor_failed)
         object.__setattr__(self, "time_s", wire.time_s)
+        object.__setattr__(self, "position_sigma_m", wire.position_sigma_m)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -176,12 +188,13 @@ class NeighbourState:
             "active": self.active,
             "faulty": self.faulty,
             "motor_failed": list(self.motor_failed),
+            "position_sigma_m": self.position_sigma_m,
         }
 
     def encode(self) -> bytes:
         return _ENCODER.encode(_StateWire(
             PAYLOAD_VERSION, self.sysid, self.time_s, self.position_m, self.velocity_mps, self.mode, self.armed,
-            self.active, self.faulty, self.motor_failed))
+            self.active, self.faulty, self.motor_failed, self.position_sigma_m))
 
     @staticmethod
     def from_dict(obj: dict[str, Any]) -> "NeighbourState":
@@ -194,7 +207,8 @@ class NeighbourState:
         return _build(NeighbourState, {
             "sysid": w.sysid, "time_s": w.time_s, "position_m": w.position_m,
             "velocity_mps": w.velocity_mps, "mode": w.mode, "armed": w.armed, "active": w.active,
-            "faulty": w.faulty, "motor_failed": w.motor_failed, "version": PAYLOAD_VERSION})
+            "faulty": w.faulty, "motor_failed": w.motor_failed,
+            "position_sigma_m": w.position_sigma_m, "version": PAYLOAD_VERSION})
 
     @staticmethod
     def decode(data: bytes | str) -> "NeighbourState":

@@ -210,8 +210,8 @@ class PositionEstimator:
 def steady_sigma(params: EstimatorParams, *, rate_hz: float, dt: float = 0.01,
                  seconds: float = 120.0) -> float:
     """The 1-sigma position error (m) the filter settles at with a fix every 1/rate_hz s
-    and no dropouts: what a vehicle assumes of a neighbour it cannot ask (the bus state
-    carries no sigma)."""
+    and no dropouts: what a vehicle assumes of a neighbour that reports no sigma (bus
+    payload ``position_sigma_m`` null)."""
     est = PositionEstimator(params)
     for _ in range(int(seconds * rate_hz)):
         est.predict(1.0 / rate_hz, accel_sigma=params.accel_sigma * math.sqrt(rate_hz * dt))

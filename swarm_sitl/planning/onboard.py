@@ -41,6 +41,7 @@ class NeighbourRecord:
     fresh: bool
     lost: bool = False
     time_s: float | None = None   # swarm time the state was taken (its age: now - time_s)
+    sigma_m: float | None = None  # its reported 1-sigma position error per axis, m (None: none)
 
 
 class NeighbourTable:
@@ -72,7 +73,8 @@ class NeighbourTable:
             self._records[sid] = NeighbourRecord(
                 sysid=sid, position=np.asarray(state.position_m, dtype=float),
                 active=bool(state.active), faulty=bool(state.faulty), fresh=True,
-                time_s=getattr(state, "time_s", None))
+                time_s=getattr(state, "time_s", None),
+                sigma_m=getattr(state, "position_sigma_m", None))
             self._sources[sid] = state
         for sysid in lost:
             rec = self._records.get(int(sysid))
@@ -125,18 +127,22 @@ class OnboardPlanner:
         positions = np.zeros((n, 2))
         active = np.zeros(n, dtype=bool)
         ages = np.zeros(n)
+        # a neighbour's sigma is the one it reported (payload position_sigma_m), else
+        # the assumed info.neighbour_sigma_m
+        sigmas = None if info is None else np.full(n, info.neighbour_sigma_m)
         for sysid, rec in table.records().items():
             if 1 <= sysid <= n and sysid != self.sysid:
                 positions[sysid - 1] = rec.position[:2]
                 active[sysid - 1] = rec.active and not rec.lost
-                if info is not None and rec.time_s is not None:
-                    ages[sysid - 1] = max(0.0, info.now_s - rec.time_s)
+                if info is not None:
+                    if rec.time_s is not None:
+                        ages[sysid - 1] = max(0.0, info.now_s - rec.time_s)
+                    if rec.sigma_m is not None:
+                        sigmas[sysid - 1] = rec.sigma_m
         positions[self.sysid - 1] = own_xy
         active[self.sysid - 1] = own_active
         heard = {s for s in table.records() if 1 <= s <= n} | {self.sysid}
-        sigmas = None
         if info is not None:
-            sigmas = np.full(n, info.neighbour_sigma_m)
             sigmas[self.sysid - 1] = info.own_sigma_m
             heard |= self._sensed(info, table, n, positions, active, ages, sigmas)
         # Vehicles never heard have no body to avoid: put them far outside the scene so the
@@ -194,8 +200,9 @@ class OnboardPlanner:
 @dataclass(frozen=True)
 class PlanningInfo:
     """What a vehicle knows of its information's quality at a planner step (issue 13):
-    swarm time now (s; a neighbour's age is now - its time_s), its own and the assumed
-    neighbours' 1-sigma position errors (m), the proximity detections as absolute ENU
+    swarm time now (s; a neighbour's age is now - its time_s), its own 1-sigma position
+    error and the one assumed of a neighbour that reports none (m; a neighbour's reported
+    ``position_sigma_m`` takes its place), the proximity detections as absolute ENU
     x-y positions and the age of the truth they came from {sysid: (x, y, age_s)} (m, s)
     and their 1-sigma (m), v_max (m/s, None = the
     planner's step_bound * sqrt(2) / period_s) and k (planning.margin)."""

@@ -84,7 +84,7 @@ def test_one_wrong_field_is_named(field, value):
 @FAST
 @given(st.integers(min_value=1, max_value=5000), st.sampled_from([b"[", b"{", b'{"a":', b"[{\"x\":"]))
 def test_deep_nesting_never_recurses(depth, opener):
-    for prefix in (b"", b'{"version":1,"sysid":3,"time_s":1,"position_m":'):
+    for prefix in (b"", b'{"version":2,"sysid":3,"time_s":1,"position_m":'):
         assert decode_or_error(prefix + opener * depth) is None
 
 
@@ -92,7 +92,7 @@ def test_deep_nesting_never_recurses(depth, opener):
 @given(st.sampled_from(["sysid", "time_s", "motor", "thrust"]),
        st.integers() | st.floats() | st.decimals(allow_nan=False).map(str))
 def test_huge_numbers_are_refused_or_in_bounds(field, number):
-    raw = b'{"version":1,"sysid":4,"time_s":1.0,"kind":"motor","motor":2,"thrust":0.5}'
+    raw = b'{"version":2,"sysid":4,"time_s":1.0,"kind":"motor","motor":2,"thrust":0.5}'
     obj = json.loads(raw)
     obj[field] = number
     text = json.dumps(obj, allow_nan=True)
@@ -105,12 +105,26 @@ def test_huge_numbers_are_refused_or_in_bounds(field, number):
 
 
 @FAST
+@given(st.integers() | st.floats() | st.decimals(allow_nan=False).map(str) | st.booleans())
+def test_any_position_sigma_is_refused_naming_it_or_within_bounds(number):
+    """position_sigma_m (payload version 2): accepted only as a finite float 0..1e3 m."""
+    obj = good_state().to_dict()
+    obj["position_sigma_m"] = number
+    try:
+        back = NeighbourState.decode(json.dumps(obj, allow_nan=True))
+    except PayloadError as exc:
+        assert exc.reason == "not-json" or "state.position_sigma_m" in str(exc), exc
+        return
+    assert type(back.position_sigma_m) is float and 0.0 <= back.position_sigma_m <= 1e3
+
+
+@FAST
 @given(st.integers(1, 16_777_215), st.floats(0, 1e9), st.tuples(*[st.floats(-1e6, 1e6)] * 3),
        st.tuples(*[st.floats(-1e3, 1e3)] * 3), st.text(min_size=1, max_size=32),
-       st.lists(st.booleans(), min_size=1, max_size=16))
-def test_every_valid_state_round_trips(sysid, t, pos, vel, mode, failed):
+       st.lists(st.booleans(), min_size=1, max_size=16), st.none() | st.floats(0, 1e3))
+def test_every_valid_state_round_trips(sysid, t, pos, vel, mode, failed, sigma):
     s = NeighbourState(sysid=sysid, time_s=t, position_m=pos, velocity_mps=vel, mode=mode,
-                       motor_failed=tuple(failed))
+                       motor_failed=tuple(failed), position_sigma_m=sigma)
     raw = s.encode()
     assert len(raw) <= MAX_PAYLOAD_BYTES or decode_or_error(raw) is None
     if len(raw) <= MAX_PAYLOAD_BYTES:

@@ -25,7 +25,8 @@ def test_state_round_trip():
 
 
 @pytest.mark.parametrize("field, value, named", [
-    ("version", 2, "state.version"),
+    ("version", 1, "state.version"),
+    ("version", 3, "state.version"),
     ("sysid", 0, "state.sysid"),
     ("sysid", True, "state.sysid"),
     ("time_s", 1e300, "state.time_s"),
@@ -40,6 +41,13 @@ def test_state_round_trip():
     ("motor_failed", [], "state.motor_failed"),
     ("motor_failed", [False, "no"], "state.motor_failed[1]"),
     ("extra", 1, "state.extra: unknown"),
+    ("position_sigma_m", -0.1, "state.position_sigma_m"),
+    ("position_sigma_m", 1e3 + 1, "state.position_sigma_m"),
+    ("position_sigma_m", 1e300, "state.position_sigma_m"),
+    ("position_sigma_m", "0.5", "state.position_sigma_m"),
+    ("position_sigma_m", True, "state.position_sigma_m"),
+    ("position_sigma_m", [0.5], "state.position_sigma_m"),
+    ("position_sigma_m", {"x": 1}, "state.position_sigma_m"),
 ])
 def test_malformed_state_names_the_field(field, value, named):
     obj = state().to_dict()
@@ -50,11 +58,12 @@ def test_malformed_state_names_the_field(field, value, named):
 
 @pytest.mark.parametrize("raw, reason", [
     (b"", "not-json"), (b"\xff\xfe", "not-json"), (b"[1,2]", "invalid"), (b"null", "invalid"),
-    (b'{"version":1}', "invalid"), (b"x" * 5000, "too-large"), (b"[" * 4000, "invalid"),
-    (b'{"version":2,"sysid":3}', "version"), (b'{"sysid":3}', "version"),
-    (b'{"version":1,"sysid":3,"time_s":NaN}', "not-json"),
-    (b'{"version":1,"sysid":3,"time_s":1e999}', "invalid"),
-    (b'{"version":1,"mode":"\xc3\x28"}', "not-json"),          # not UTF-8
+    (b'{"version":2}', "invalid"), (b"x" * 5000, "too-large"), (b"[" * 4000, "invalid"),
+    (b'{"version":1,"sysid":3}', "version"), (b'{"version":3,"sysid":3}', "version"),
+    (b'{"sysid":3}', "version"),
+    (b'{"version":2,"sysid":3,"time_s":NaN}', "not-json"),
+    (b'{"version":2,"sysid":3,"time_s":1e999}', "invalid"),
+    (b'{"version":2,"mode":"\xc3\x28"}', "not-json"),          # not UTF-8
 ])
 def test_garbage_is_a_payload_error_with_its_reason(raw, reason):
     with pytest.raises(PayloadError) as caught:
@@ -71,18 +80,61 @@ def test_nan_is_refused_from_python_values_too():
         state(velocity_mps=(0.0, float("nan"), 0.0))
 
 
-def test_wire_format_is_version_1_json_as_before():
-    """msgspec writes what the json encoder did (version first, same keys and types), and
-    a payload as the earlier encoder wrote it still decodes: PAYLOAD_VERSION stays 1."""
+def test_wire_format_is_version_2_json():
+    """msgspec writes what the json encoder would (version first, same keys and types), and
+    a payload as json writes it decodes; version 2 added position_sigma_m (last)."""
     s = state()
     obj = json.loads(s.encode())
-    assert list(obj) == list(NeighbourState.FIELDS) and obj["version"] == 1
+    assert list(obj) == list(NeighbourState.FIELDS) and obj["version"] == 2
+    assert obj["position_sigma_m"] is None
     assert obj == json.loads(json.dumps(s.to_dict()))
     legacy = json.dumps(s.to_dict(), separators=(",", ":")).encode()
     assert NeighbourState.decode(legacy) == s
     f = FaultReport(sysid=4, time_s=50.0, kind="agent-loss")
-    assert json.loads(f.encode()) == {"version": 1, "sysid": 4, "time_s": 50.0,
+    assert json.loads(f.encode()) == {"version": 2, "sysid": 4, "time_s": 50.0,
                                       "kind": "agent-loss", "motor": None, "thrust": None}
+
+
+def test_position_sigma_round_trip_and_refusals():
+    """The sender's 1-sigma (m) survives the wire as a float; null stays None; anything
+    not finite 0..1e3 is refused naming the field, from JSON and from Python values."""
+    for sigma in (0.0, 0.35, 2.0, 1e3):
+        s = state(position_sigma_m=sigma)
+        back = NeighbourState.decode(s.encode())
+        assert back == s and back.position_sigma_m == sigma and type(back.position_sigma_m) is float
+    assert state(position_sigma_m=1).position_sigma_m == 1.0          # an int is a float
+    assert type(state(position_sigma_m=1).position_sigma_m) is float
+    assert NeighbourState.decode(state().encode()).position_sigma_m is None
+    for bad in (float("nan"), float("inf"), -float("inf"), -1e-9, 1000.5, "1", True, [1.0]):
+        with pytest.raises(PayloadError, match="state.position_sigma_m") as caught:
+            state(position_sigma_m=bad)
+        assert caught.value.reason == "invalid"
+        obj = state().to_dict()
+        obj["position_sigma_m"] = bad
+        with pytest.raises(PayloadError, match="state.position_sigma_m"):
+            NeighbourState.from_dict(obj)
+    raw = state(position_sigma_m=2.0).encode()
+    for text, reason in ((b"1e999", "invalid"), (b"-0.5", "invalid"), (b"NaN", "not-json"),
+                         (b"Infinity", "not-json")):
+        with pytest.raises(PayloadError) as caught:
+            NeighbourState.decode(raw.replace(b"2.0}", text + b"}"))
+        assert caught.value.reason == reason
+        if reason == "invalid":
+            assert "state.position_sigma_m" in str(caught.value)
+
+
+def test_version_1_state_is_refused_by_version():
+    """A state as release 1 wrote it (no position_sigma_m, version 1) is refused with
+    reason "version" (every host of a swarm runs one release), not decoded half-way."""
+    obj = state().to_dict()
+    del obj["position_sigma_m"]
+    obj["version"] = 1
+    with pytest.raises(PayloadError, match="state.version: expected 2") as caught:
+        NeighbourState.decode(json.dumps(obj))
+    assert caught.value.reason == "version"
+    obj["version"] = 2                                 # a version 2 without the field
+    with pytest.raises(PayloadError, match="state.position_sigma_m: missing"):
+        NeighbourState.decode(json.dumps(obj))
 
 
 def test_missing_field_is_named():
@@ -142,10 +194,12 @@ def test_session_config_is_a_star_with_a_short_lease():
 def test_from_dict_and_decode_agree():
     """Python values (from_dict, construction) and JSON go through the same schema."""
     good = json.loads(state().encode())
-    accepted = [good, {**good, "time_s": 3}, {**good, "position_m": [1, 2, 3]}]
+    accepted = [good, {**good, "time_s": 3}, {**good, "position_m": [1, 2, 3]},
+                {**good, "position_sigma_m": 2}, {**good, "position_sigma_m": 0.25}]
     rejected = [{**good, "armed": 1}, {**good, "sysid": 1.0}, {**good, "mode": ""},
                 {**good, "velocity_mps": [0.0, 1e9, 0.0]}, {**good, "motor_failed": []},
                 {**good, "motor_failed": [False, 0]}, {**good, "extra": 1},
+                {**good, "position_sigma_m": -1.0}, {**good, "position_sigma_m": 1e4},
                 {k: v for k, v in good.items() if k != "faulty"}]
     for obj in accepted:
         fast = NeighbourState.from_dict(obj)

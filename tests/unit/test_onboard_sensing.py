@@ -85,6 +85,30 @@ def test_with_gnss_noise_the_vehicle_flies_and_publishes_its_estimate(airframe, 
     assert np.abs(errors / np.array(sigmas)[:, None]).max() < 5.0
 
 
+def test_the_published_state_carries_the_filters_sigma(airframe, tmp_path, monkeypatch):
+    """Payload position_sigma_m: the navigation filter's sigma, growing in a GPS OFF
+    dropout, capped at the payload's 1e3 m; None with exact sensors."""
+    from swarm_sitl.bus.payload import NeighbourState
+    from swarm_sitl.sim.sensor_faults import FailureType, FailureUnit
+    exact = Autopilot(1, airframe, scenario(tmp_path, [(0.0, 0.0)]), ManualClock())
+    assert exact.neighbour_state_fields()["position_sigma_m"] is None
+    sc = scenario(tmp_path, [(0.0, 0.0)], "gnss_noise_m = 0.8\n")
+    ap = Autopilot(1, airframe, sc, ManualClock(), seed=4)
+    ap.run_for(5.0, DT)
+    fields = ap.neighbour_state_fields()
+    before = fields["position_sigma_m"]
+    assert before == ap.navigation.sigma_m and 0.0 < before < 0.8
+    assert NeighbourState(**fields).position_sigma_m == before
+    assert ap.failsafes.faults.set(FailureUnit.GPS, FailureType.OFF) == ""
+    ap.run_for(10.0, DT)
+    during = ap.neighbour_state_fields()["position_sigma_m"]
+    assert during == ap.navigation.sigma_m and during > 3.0 * before
+    monkeypatch.setattr(ap.navigation.filter.__class__, "sigma_m", property(lambda f: 5e3))
+    assert ap.neighbour_state_fields()["position_sigma_m"] == 1e3
+    monkeypatch.setattr(ap.navigation.filter.__class__, "sigma_m", property(lambda f: float("nan")))
+    assert NeighbourState(**ap.neighbour_state_fields()).position_sigma_m == 1e3
+
+
 def _fly_swarm(aps, seconds: float, hears) -> float:
     """Tick the in-process vehicles together; a 10 Hz bus hands each vehicle the states
     of the others it ``hears(me, other)``. Returns the smallest TRUE separation of any

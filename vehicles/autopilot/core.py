@@ -289,7 +289,18 @@ class Autopilot:
                 "position_m": tuple(float(v) for v in s.position),
                 "velocity_mps": tuple(float(v) for v in s.velocity),
                 "mode": self.mode.value, "armed": self.armed, "active": self.in_formation,
-                "faulty": self.faulty, "motor_failed": self.motor_failed}
+                "faulty": self.faulty, "motor_failed": self.motor_failed,
+                "position_sigma_m": self.reported_sigma()}
+
+    def reported_sigma(self) -> float | None:
+        """The published ``position_sigma_m``: the navigation filter's 1-sigma per axis,
+        m, capped at the payload's bound (a filter that lost GNSS for ~15 min or more, or
+        a non-finite one: "anywhere within 1 km"); None with exact sensors."""
+        if self.navigation is None:
+            return None
+        from swarm_sitl.bus.payload import SIGMA_LIMIT_M
+        sigma = float(self.navigation.sigma_m)
+        return sigma if sigma <= SIGMA_LIMIT_M else SIGMA_LIMIT_M     # NaN: the limit too
 
     # ----------------------------------------------------------------- events
     def event(self, severity: Severity, text: str) -> None:

@@ -41,7 +41,7 @@ class PlannerGlue:
         #: exactly as the thesis (and as before).
         self.information_aware = scenario is not None and (
             not scenario.network.perfect or scenario.sensors != SensorsSpec())
-        self.neighbour_sigma_m = 0.0
+        self.neighbour_sigma_m = 0.0      # assumed of a neighbour that reports no sigma, m
         self.proximity: ProximitySensor | None = None
         #: Ground truth for the proximity sensor (``sim.proximity.TruthSource``), given by
         #: the process (the bus's truth channel) or a test; None: the sensor sees nothing.
