@@ -23,6 +23,7 @@ import json
 import math
 import os
 import random
+import re
 import sys
 import threading
 import time
@@ -92,10 +93,11 @@ class BusFlood:
             field = rng.choice(list(valid))
             wrong = {"mode": ([], 1, None), "armed": ("x", 1, None), "active": ("x", 0, []),
                      "faulty": ("x", 1, {}), "position_m": ("x", [1, 2], {}),
-                     "velocity_mps": ([True, 0, 0], None, 3), "motor_failed": ([], [0], "x")}
+                     "velocity_mps": ([True, 0, 0], None, 3), "motor_failed": ([], [0], "x"),
+                     "position_sigma_m": ("x", -1.0, True, [0.5])}          # null is valid
             return key, json.dumps({**valid, field: rng.choice(wrong.get(field, ([], {}, "x", None, True)))}).encode()
         if kind == "version":
-            return key, json.dumps({**valid, "version": rng.choice((0, 2, 99, "1"))}).encode()
+            return key, json.dumps({**valid, "version": rng.choice((0, 1, 99, "2"))}).encode()
         if kind == "blob":
             return key, b"{" + b" " * 100_000 + b"}"
         if kind == "future":
@@ -187,6 +189,12 @@ def main(argv: list[str]) -> int:
     return 0
 
 
+def _seen_at(event: dict) -> float:
+    """Swarm time a K(t) event was seen: its "(at X s)", else its tick time."""
+    m = re.search(r"\(at (-?[0-9.]+) s\)$", event["event"])
+    return float(m[1]) if m else event["t"]
+
+
 def stopped_line(log: Path) -> dict | None:
     for line in reversed(log.read_text(errors="replace").splitlines()):
         try:
@@ -263,8 +271,11 @@ def test_a_flood_of_hostile_samples_does_not_disturb_a_flying_swarm(procs, uniqu
         # inactive state; the benchmark reports the smallest count)
         assert max(gcs.neighbours.get(sysid, [5])) == 5, (sysid, gcs.neighbours.get(sysid))
         _, events = read_flight_log(tmp_path, sysid)
-        changed = [e for e in events if "K(t)" in e["event"] and flood_from_s <= e["t"] < stop_at_s]
-        assert not changed, changed
+        # by the swarm-clock time the change was seen ("(at 28.317 s)"), not the tick's:
+        # under load a vehicle's tick lags the clock, and the launcher's stop (after
+        # stop_at_s) would be dated before it
+        changed = [e for e in events if "K(t)" in e["event"] and flood_from_s <= _seen_at(e) < stop_at_s]
+        assert not changed, (changed, stop_at_s)
         stats = stopped_line(tmp_path / f"vehicle-{sysid}.log")
         assert stats is not None, f"vehicle {sysid} did not stop cleanly"
         dropped = stats["bus"]["dropped"]
