@@ -23,13 +23,13 @@ import time
 from pathlib import Path
 
 sys.path.append(str(Path(__file__).resolve().parents[1]))     # after PYTHONPATH: A/B by checkout
-from swarm_sitl.bus.payload import PAYLOAD_VERSION, NeighbourState  # noqa: E402
+from swarm_sitl.bus.payload import PAYLOAD_VERSION, NeighbourState
 
 
 def _states() -> dict[str, NeighbourState]:
-    base = dict(sysid=3, time_s=123.456789, position_m=(12.345678, -4.567891, 3.0012),
-                velocity_mps=(0.1234, -0.0567, 0.0012), mode="formation", armed=True,
-                active=True, faulty=False, motor_failed=(False,) * 6)
+    base = {"sysid": 3, "time_s": 123.456789, "position_m": (12.345678, -4.567891, 3.0012),
+            "velocity_mps": (0.1234, -0.0567, 0.0012), "mode": "formation", "armed": True,
+            "active": True, "faulty": False, "motor_failed": (False,) * 6}
     if "position_sigma_m" not in NeighbourState.FIELDS:
         return {"state": NeighbourState(**base)}
     return {"sigma null": NeighbourState(**base),
@@ -47,15 +47,15 @@ def _cpu_us(fn, count: int, repeats: int) -> float:
 
 
 def dropout() -> dict:
-    import pathlib
     import tempfile
+
     from swarm_sitl.common.clock import ManualClock
     from swarm_sitl.scenario import load_scenario
     from swarm_sitl.sim.airframe import load_airframe
     from swarm_sitl.sim.sensor_faults import FailureType, FailureUnit
     from vehicles.autopilot import Autopilot
     with tempfile.TemporaryDirectory() as tmp:
-        path = pathlib.Path(tmp) / "dropout.toml"
+        path = Path(tmp) / "dropout.toml"
         path.write_text("[formation]\nrendezvous = [0.0, 0.0]\nradius = 3.0\naltitude = 3.0\n"
                         "[[vehicles]]\nstart = [0.0, 0.0]\n[sensors]\ngnss_noise_m = 0.8\n")
         ap = Autopilot(1, load_airframe("hexa-pnpnpn"), load_scenario(path), ManualClock(), seed=4)
@@ -85,7 +85,7 @@ def main() -> None:
         assert NeighbourState.decode(raw) == state
         out[name] = {"bytes": len(raw),
                      "encode_us": round(_cpu_us(state.encode, a.count, a.repeats), 3),
-                     "decode_us": round(_cpu_us(lambda: NeighbourState.decode(raw), a.count, a.repeats), 3)}
+                     "decode_us": round(_cpu_us(lambda raw=raw: NeighbourState.decode(raw), a.count, a.repeats), 3)}
     print(json.dumps(out))
 
 
