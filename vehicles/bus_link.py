@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 
 from swarm_sitl.common.clock import Clock, sleep_wall
+from swarm_sitl.common.vehicle_api import Severity
 
 BUS_RATE_HZ = 10.0          # bus publications per swarm second (--bus-rate) ...
 BUS_DELIVERIES_PER_S = 200.0  # ... default: at most n * rate = 200 states/s to decode ...
@@ -69,6 +70,8 @@ async def bus_loop(bus, autopilot, clock: Clock, rate_hz: float = BUS_RATE_HZ,
         fresh = hand_over(bus, autopilot)
         now = clock.now()
         if control is not None and (control.changed or now >= next_report_t):
+            if control.changed:
+                margins_follow_the_network(autopilot, control.link)
             next_report_t = now + report_network(bus, autopilot, control, fresh, now)
         await _sleep_watching_losses(bus, autopilot, clock, boundary)
 
@@ -163,7 +166,6 @@ def hand_over(bus, autopilot) -> dict:
     autopilot.status["bus_connected"] = bus.connected
     duplicates = bus.stats["dropped"].get("duplicate-sysid", 0)
     if duplicates and not autopilot.status.get("bus_duplicate_sysid"):
-        from swarm_sitl.common.vehicle_api import Severity
         autopilot.event(Severity.CRITICAL, f"bus: another process publishes as vehicle "
                                            f"{autopilot.sysid} (duplicate sysid)")
     if duplicates:
@@ -171,6 +173,20 @@ def hand_over(bus, autopilot) -> dict:
     oldest = max((autopilot.time_s - s.time_s for s in fresh.values()), default=None)
     autopilot.status["neighbour_oldest_age_s"] = None if oldest is None else round(oldest, 3)
     return fresh
+
+
+def margins_follow_the_network(autopilot, link) -> bool:
+    """A live change (``swarm-gcs network set|partition``) that makes a perfect network
+    imperfect turns on the planner's age and uncertainty margin (planning.margin): a swarm
+    started on a thesis scenario plans as the thesis until then, and with old states after.
+    Once on it stays on (healing does not make the states already heard fresh). Returns
+    whether it was turned on now."""
+    planning = autopilot.planning
+    if planning.information_aware or link.model.perfect:
+        return False
+    planning.information_aware = True
+    autopilot.event(Severity.NOTICE, "network no longer perfect: planning with the age margin")
+    return True
 
 
 def report_network(bus, autopilot, control, fresh: dict, now: float) -> float:
