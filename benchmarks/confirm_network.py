@@ -75,7 +75,8 @@ def read_logs(log_dir: Path) -> tuple[dict[int, dict[float, np.ndarray]], dict[s
 
 
 def judge(scenario, tracks, formation_start_s: float | None) -> dict:
-    """Convergence (held to the end), the smallest separation and the final error, on truth."""
+    """Convergence (held to the end), the smallest separation (vehicle-vehicle and
+    vehicle-obstacle, x-y, as the in-process bench's) and the final error, on truth."""
     from bench_network import formation_error
     from swarm_sitl.offline.fleet import geometry_of
 
@@ -83,20 +84,25 @@ def judge(scenario, tracks, formation_start_s: float | None) -> dict:
     sysids = sorted(tracks)
     times = sorted(set.intersection(*(set(tracks[s]) for s in sysids)))
     active = np.ones(len(sysids), dtype=bool)
-    errors, min_sep = [], math.inf
+    obstacles = np.asarray(scenario.obstacle_positions, dtype=float).reshape(-1, 2)
+    errors, min_sep, min_obstacle = [], math.inf, math.inf
     for t in times:
         P = np.array([tracks[s][t] for s in sysids])
         d = np.linalg.norm(P[:, None] - P[None], axis=2)
         np.fill_diagonal(d, np.inf)
         if formation_start_s is None or t >= formation_start_s:
             min_sep = min(min_sep, float(d.min()))
+            if obstacles.size:
+                min_obstacle = min(min_obstacle, float(
+                    np.linalg.norm(P[:, None, :2] - obstacles[None], axis=2).min()))
         errors.append(formation_error(P, geometry, active))
     converged_at = None
     for t, e in zip(reversed(times), reversed(errors)):
         if e > TOLERANCE_M:
             break
         converged_at = t
-    return {"converged_at_s": converged_at, "min_true_separation_m": min_sep,
+    return {"converged_at_s": converged_at, "min_true_separation_m": min(min_sep, min_obstacle),
+            "min_vehicle_separation_m": min_sep, "min_obstacle_distance_m": min_obstacle,
             "final_error_m": errors[-1] if errors else None, "samples": len(times)}
 
 
@@ -175,12 +181,15 @@ def main(argv=None) -> int:
             print(json.dumps(r))
         return 0
     print("| point | seed | converged, from formation start (s) | vs bound | min true sep m | "
-          "final error m | delivered |")
-    print("|---|---|---|---|---|---|---|")
+          "vehicles m / obstacles m | final error m | delivered |")
+    print("|---|---|---|---|---|---|---|---|")
     for r in rows:
         conv = r["from_formation_s"]
+        obstacle = r["min_obstacle_distance_m"]
         print(f"| {r['curve']} {r['x']:g} | {r['seed']} | {'no' if conv is None else conv} | "
               f"{'-' if conv is None else f'{conv / bound:.3f}'} | {r['min_true_separation_m']:.3f} | "
+              f"{r['min_vehicle_separation_m']:.3f} / "
+              f"{'-' if math.isinf(obstacle) else f'{obstacle:.3f}'} | "
               f"{r['final_error_m']:.2f} | {r['delivered']:.3f} |")
     print(f"\nkinematic bound {bound:.1f} s; load after {os.getloadavg()[0]:.1f}")
     return 0

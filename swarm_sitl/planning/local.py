@@ -33,6 +33,14 @@ from .problem import LocalProblem
 #: PlannerParams.step_bound * sqrt(2).
 LOST_VEHICLE_MARGIN_M = 0.05
 
+#: Extra keep-out (m) around the map's static obstacles for a FLOWN vehicle (the onboard
+#: planner passes it as ``obstacle_margin_m``; the in-process bench is kinematic and does
+#: not). The reference flies straight between planned points that each keep c, so it cuts
+#: the chord (up to c - sqrt(c^2 - (step_bound / sqrt 2)^2) = 0.016 m for Table 4.1), and
+#: the vehicle trails it: on the networked swarm ten-agents-obstacles came to 0.983 m of
+#: an obstacle on a perfect network (c = 1 m) without it.
+STATIC_TRACKING_MARGIN_M = 0.05
+
 
 def neighbour_indices(i: int, positions: np.ndarray, active: np.ndarray,
                       neighbourhood_range: float, lambda_nearest: int) -> np.ndarray:
@@ -66,7 +74,8 @@ def _checked_slots(slots, active: np.ndarray) -> np.ndarray:
 def local_problem(i: int, positions, active, formation: FormationGeometry, obstacles,
                   params: PlannerParams, assignment: Assignment | None = None, *,
                   ages=None, sigmas=None, speed_mps: float | None = None,
-                  sigma_k: float = SIGMA_K, slots=None) -> LocalProblem:
+                  sigma_k: float = SIGMA_K, slots=None,
+                  obstacle_margin_m: float = 0.0) -> LocalProblem:
     """Vehicle i's problem at time t from every vehicle's position (n,2) and activity (n,).
 
     ``assignment`` (anonymous formations only) is the shared slot assignment; when omitted
@@ -84,7 +93,9 @@ def local_problem(i: int, positions, active, formation: FormationGeometry, obsta
     v_max * age_j + k hypot(sigma_i, sigma_j) (LocalProblem.neighbour_margins), each lost
     vehicle's c + LOST_VEHICLE_MARGIN_M + that (dropped once v_max * age_j exceeds the
     formation's span, planning.margin.lost_kept), and each static obstacle's c + k sigma_i
-    (its position is known exactly, vehicle i's own is not)."""
+    (its position is known exactly, vehicle i's own is not).
+    ``obstacle_margin_m`` (keyword-only, m >= 0): extra keep-out of the static obstacles
+    under the hard constraint (STATIC_TRACKING_MARGIN_M for a flown vehicle)."""
     pos = np.asarray(positions, dtype=float)
     act = np.asarray(active, dtype=bool)
     n = formation.n
@@ -105,6 +116,9 @@ def local_problem(i: int, positions, active, formation: FormationGeometry, obsta
                                   span_m=_span(formation))]
     all_obstacles = np.vstack([obs, pos[lost]]) if lost.size else obs
     obstacle_margins = np.zeros(all_obstacles.shape[0])
+    if not (math.isfinite(obstacle_margin_m) and obstacle_margin_m >= 0):
+        raise ValueError(f"obstacle_margin_m: must be a finite number >= 0, got {obstacle_margin_m!r}")
+    obstacle_margins[:obs.shape[0]] = obstacle_margin_m
     obstacle_margins[obs.shape[0]:] = LOST_VEHICLE_MARGIN_M          # the pos[lost] rows
     if extra is not None:
         obstacle_margins[obs.shape[0]:] += extra[lost]

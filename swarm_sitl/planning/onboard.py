@@ -14,7 +14,7 @@ import numpy as np
 
 from swarm_sitl.planning import formation, make_planner
 from swarm_sitl.planning.config import PlannerParams
-from swarm_sitl.planning.local import local_problem
+from swarm_sitl.planning.local import STATIC_TRACKING_MARGIN_M, local_problem
 from swarm_sitl.planning.margin import SIGMA_K
 from swarm_sitl.planning.ranks import Ranks
 
@@ -153,14 +153,15 @@ class OnboardPlanner:
             self.target.rendezvous, radius=self.target.radius, distances=self.target.distances,
             n=n, assignment=self.target.assignment)
         slots = self.ranks.slots(geometry, positions, active)       # None: the thesis's
-        ranked = {} if slots is None else {"slots": slots}
+        keywords = {} if slots is None else {"slots": slots}
+        keywords["obstacle_margin_m"] = STATIC_TRACKING_MARGIN_M     # a flown vehicle (local.py)
         if info is None:
             problem = local_problem(self.sysid - 1, positions, active, geometry,
-                                    self.obstacles, self.params, **ranked)
+                                    self.obstacles, self.params, **keywords)
         else:
             problem = local_problem(self.sysid - 1, positions, active, geometry, self.obstacles,
                                     self.params, ages=ages, sigmas=sigmas,
-                                    speed_mps=info.speed_mps, sigma_k=info.sigma_k, **ranked)
+                                    speed_mps=info.speed_mps, sigma_k=info.sigma_k, **keywords)
         result = self.planner.step(problem, self.rng)
         self.steps += 1
         self.last_cost = float(result.cost)

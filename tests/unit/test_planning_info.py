@@ -9,6 +9,7 @@ import pytest
 from swarm_sitl.planning import PlannerParams
 from swarm_sitl.planning import onboard
 from swarm_sitl.planning.cost import evaluate
+from swarm_sitl.planning.local import STATIC_TRACKING_MARGIN_M
 from swarm_sitl.planning.margin import SIGMA_K
 from swarm_sitl.planning.onboard import FormationTarget, NeighbourTable, OnboardPlanner, PlanningInfo
 
@@ -41,7 +42,17 @@ def test_without_info_the_call_is_the_thesis_one(spy):
     table = NeighbourTable()
     table.update({2: state(3.0, 0.0, 1.0)})
     planner().step(np.array([0.0, 0.0]), True, table)
-    assert spy[-1][2] == {}
+    # no ages, no sigmas; only the flown vehicle's keep-out from static obstacles
+    assert spy[-1][2] == {"obstacle_margin_m": STATIC_TRACKING_MARGIN_M}
+
+
+def test_a_flown_vehicle_keeps_its_tracking_margin_from_static_obstacles(spy):
+    target = FormationTarget((0.0, 0.0), 3.0, None, 3.0)
+    OnboardPlanner(1, target, np.array([[1.0, 0.0]]), PlannerParams(),
+                   np.random.default_rng(0), 2).step(np.array([-1.0, 0.0]), True, NeighbourTable())
+    problem = spy[-1][3]
+    assert problem.static_obstacles == 1
+    assert problem.obstacle_margins[0] == pytest.approx(STATIC_TRACKING_MARGIN_M)
 
 
 def test_ages_and_sigmas_reach_the_problem(spy):
