@@ -185,8 +185,9 @@ class CostModel:
         return cost
 
     def _tiers(self, Bn: np.ndarray, d: np.ndarray, r: int) -> np.ndarray:
-        """The tiered part of the violation (n,) of the distances d of the first r rows."""
-        inside = np.subtract(Bn[:r], d[:r])
+        """The tiered part of the violation (n,) of the distances d of the first r rows
+        (Bn: the bare keep-outs at full shape for the in-reach rows; past them, broadcast)."""
+        inside = np.subtract(Bn[:r], d[:r]) if r <= Bn.shape[0] else self._bare[:r, None] - d[:r]
         np.maximum(inside, 0.0, out=inside)
         return self._tier[:r].dot(inside)
 
@@ -204,14 +205,13 @@ class CostModel:
         outside = np.abs(H) - self.step_bound
         viol = np.maximum(outside, 0.0).sum(axis=1)
         if self.hard:
-            _, _, Cn, _, d, _, _, _ = self._scratch[H.shape[0]]
+            _, _, Cn, _, d, _, _, Bn = self._scratch[H.shape[0]]
             # an in-box step cannot violate the rows past self._reach; others may
             r = self._reach if outside.size == 0 or outside.max() <= 0.0 else self._rows
             if r:
                 viol += np.maximum(Cn[:r] - d[:r], 0.0).sum(axis=0)
                 if tiered:
-                    inside = np.maximum(self._bare[:r, None] - d[:r], 0.0)
-                    viol += self._tier[:r].dot(inside)
+                    viol += self._tiers(Bn, d, r)
         return cost, viol
 
 

@@ -155,13 +155,10 @@ class OnboardPlanner:
         slots = self.ranks.slots(geometry, positions, active)       # None: the thesis's
         keywords = {} if slots is None else {"slots": slots}
         keywords["obstacle_margin_m"] = STATIC_TRACKING_MARGIN_M     # a flown vehicle (local.py)
-        if info is None:
-            problem = local_problem(self.sysid - 1, positions, active, geometry,
-                                    self.obstacles, self.params, **keywords)
-        else:
-            problem = local_problem(self.sysid - 1, positions, active, geometry, self.obstacles,
-                                    self.params, ages=ages, sigmas=sigmas,
-                                    speed_mps=info.speed_mps, sigma_k=info.sigma_k, **keywords)
+        if info is not None:
+            keywords.update(ages=ages, sigmas=sigmas, speed_mps=info.speed_mps, sigma_k=info.sigma_k)
+        problem = local_problem(self.sysid - 1, positions, active, geometry, self.obstacles,
+                                self.params, **keywords)
         result = self.planner.step(problem, self.rng)
         self.steps += 1
         self.last_cost = float(result.cost)
